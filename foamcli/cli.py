@@ -1,0 +1,202 @@
+"""The ``foamsim`` command line: parses options and hands validated settings on.
+
+Exit codes: 0 ok, 1 other failure, 2 bad command line or scene, 3 no OpenGL context,
+4 the simulation diverged, 130 interrupted.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+
+import click
+
+from .errors import EXIT_FAILURE, FoamError, SceneError
+
+EXIT_INTERRUPTED = 130
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _run(fn, *args, **kwargs):
+    """Run a command body; turn foamsim's errors into a message and an exit code."""
+    signal.signal(signal.SIGTERM, _raise_interrupt)   # clean up temporary files on kill TERM too
+    try:
+        return fn(*args, **kwargs)
+    except FoamError as exc:
+        click.echo(str(exc), err=True)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        click.echo("foamsim: interrupted; no partial output was left under a final name", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    except MemoryError:
+        click.echo("foamsim: out of memory; try fewer bubbles or a smaller image", err=True)
+        sys.exit(EXIT_FAILURE)
+    except OSError as exc:
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        click.echo(f"foamsim: {where}{exc.strerror or exc}", err=True)
+        sys.exit(EXIT_FAILURE)
+
+
+def show_progress() -> bool:
+    """Progress bars only for people: stderr is a terminal and not CI."""
+    return sys.stderr.isatty() and not os.environ.get("CI")
+
+
+class Progress:
+    """A one-line progress bar on stderr, or nothing."""
+
+    def __init__(self, label: str, total: int, enabled: bool | None = None):
+        self.label, self.total = label, max(total, 1)
+        self.enabled = show_progress() if enabled is None else enabled
+        self._last = -1
+
+    def __call__(self, done: int, total: int | None = None):
+        if not self.enabled:
+            return
+        pct = int(100 * done / self.total)
+        if pct != self._last:
+            self._last = pct
+            bar = "#" * (pct // 4)
+            sys.stderr.write(f"\r{self.label} [{bar:<25}] {pct:3d}% ({done}/{self.total})")
+            sys.stderr.flush()
+
+    def close(self):
+        if self.enabled and self._last >= 0:
+            sys.stderr.write("\n")
+
+
+def _load(scene_path):
+    from .scene.loader import load_scene
+    return load_scene(scene_path)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="foamsim", prog_name="foamsim")
+def main():
+    """foamsim: simulate and render soap-bubble clusters and liquid foam."""
+
+
+@main.command()
+@click.argument("scene", type=click.Path(dir_okay=False))
+@click.option("--show", is_flag=True, help="Print the resolved scene (every default filled in).")
+def validate(scene, show):
+    """Check a scene file; exit 0 if it is valid, 2 with file:line: key: message if not."""
+    def body():
+        sc = _load(scene)
+        if show:
+            import yaml
+            click.echo(yaml.safe_dump(sc.data, sort_keys=False, default_flow_style=None), nl=False)
+        else:
+            click.echo(f"{scene}: ok")
+    _run(body)
+
+
+@main.command()
+def schema():
+    """Print the JSON Schema of a scene file (for yaml-language-server)."""
+    from .scene.schema import json_schema
+    click.echo(json.dumps(json_schema(), indent=2))
+
+
+@main.command()
+@click.argument("scene", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Trajectory file to write (.npz).")
+@click.option("--every", default=1, show_default=True, type=click.IntRange(min=1),
+              help="Record every K-th step (and always the last).")
+def simulate(scene, output, every):
+    """Simulate only (no OpenGL needed) and write a trajectory .npz."""
+    def body():
+        from .errors import SimulationError
+        from .sim.run import simulate as run_simulation
+        if not output.endswith(".npz"):
+            raise SceneError("the trajectory file must end in .npz", output)
+        sc = _load(scene)
+        bar = Progress("simulating", sc.data["simulation"]["steps"])
+        try:
+            traj = run_simulation(sc, every=every, progress=bar)
+        except SimulationError as exc:
+            bar.close()
+            partial = output[:-4] + ".incomplete.npz"
+            exc.partial.save(partial)
+            click.echo(f"foamsim: kept the {exc.partial.frames} records made before the fault "
+                       f"in {partial} (marked incomplete)", err=True)
+            raise
+        bar.close()
+        traj.save(output)
+    _run(body)
+
+
+@main.command()
+@click.argument("scene", required=False, type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True,
+              help="show.mp4, show.gif, or a PNG pattern like frames/f_####.png.")
+@click.option("--format", "fmt", type=click.Choice(["mp4", "gif", "png"]),
+              help="Override the format picked from the file name.")
+@click.option("-q", "--quality", type=click.Choice(["l", "m", "h"]),
+              help="Preset: l 854x480@15, m 1280x720@30, h 1920x1080@60.")
+@click.option("--trajectory", type=click.Path(dir_okay=False),
+              help="Draw this saved trajectory instead of simulating.")
+@click.option("--frames", "frame_range", metavar="A-B", help="Draw only frames A..B (inclusive).")
+@click.option("--skip-existing", is_flag=True, help="PNG sequences: keep frames already written.")
+@click.option("--crf", type=click.IntRange(0, 51), help="H.264 quality (default: render.crf).")
+@click.option("--size", metavar="WxH", help="Override render.width and render.height.")
+def render(scene, output, fmt, quality, trajectory, frame_range, skip_existing, crf, size):
+    """Simulate and draw a scene (default: the built-in Bubble Show) to MP4, GIF or PNGs."""
+    def body():
+        from .render.job import RenderJob
+        job = RenderJob.from_cli(scene, output, fmt=fmt, quality=quality, trajectory=trajectory,
+                                 frame_range=frame_range, skip_existing=skip_existing, crf=crf,
+                                 size=size)
+        job.run(progress=show_progress())
+    _run(body)
+
+
+@main.command()
+@click.argument("pattern")
+@click.option("-o", "--output", required=True, help="show.mp4 or show.gif")
+@click.option("--fps", default=30.0, show_default=True, type=click.FloatRange(min=0, min_open=True))
+@click.option("--crf", default=20, show_default=True, type=click.IntRange(0, 51))
+def encode(pattern, output, fps, crf):
+    """Join a PNG sequence (f_####.png) into an MP4 or GIF."""
+    def body():
+        from .encode import encode_sequence
+        encode_sequence(pattern, output, fps=fps, crf=crf)
+    _run(body)
+
+
+@main.command()
+def doctor():
+    """Report GL, EGL, ffmpeg and package versions, with a hint for each problem."""
+    def body():
+        from .doctor import run_doctor
+        ok = run_doctor(click.echo)
+        sys.exit(0 if ok else EXIT_FAILURE)
+    _run(body)
+
+
+@main.command()
+@click.option("--quick", is_flag=True, help="Small sizes only (for CI).")
+@click.option("--section", "sections", multiple=True,
+              type=click.Choice(["timing", "accuracy", "stability"]),
+              help="Run only these sections (repeatable).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON document instead of tables.")
+@click.option("--csv", "csv_dir", type=click.Path(file_okay=False), help="Write CSV tables here.")
+@click.option("--markdown", "md_file", type=click.Path(dir_okay=False), help="Write a Markdown report.")
+@click.option("--plots", "plot_dir", type=click.Path(file_okay=False), help="Write PNG figures here.")
+def bench(quick, sections, as_json, csv_dir, md_file, plot_dir):
+    """Timing tables, error against run time, and a stability report."""
+    def body():
+        from .bench.runner import run_bench
+        run_bench(quick=quick, sections=sections or ("timing", "accuracy", "stability"),
+                  as_json=as_json, csv_dir=csv_dir, md_file=md_file, plot_dir=plot_dir,
+                  echo=click.echo)
+    _run(body)
+
+
+if __name__ == "__main__":
+    main()

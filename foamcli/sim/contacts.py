@@ -1,0 +1,171 @@
+"""Which bubbles are joined by springs (model.md §2 and §7).
+
+``overlap``: every overlapping pair, the thesis's rule. ``walls`` (default): only the
+pairs that share a visible wall of the foam — adjacent cells of the power diagram
+restricted to the union of the spheres. A wall is visible when some part of its disk
+(the circle where the two spheres cross) is not cut away by the walls of a third
+bubble; this is decided exactly, as the feasibility of a disk intersected with
+half-planes, so it looks at the whole disk, not at one point of it.
+
+Pairs are found with a cKDTree and kept in a Verlet neighbour list (candidate pairs
+within r_i + r_j + skin), rebuilt only when some bubble has moved by half the skin,
+as molecular-dynamics codes do.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from ..walls import plane_basis, wall_planes
+
+SKIN = 0.3                   # Verlet skin, in units of the largest radius
+VISIBILITY_SLACK = 1e-6      # a wall is visible while cut away by less than this x (r_i + r_j)
+REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
+_CHUNK = 4096                # pairs per vectorised visibility batch
+
+
+class ContactFinder:
+    """Finds the spring pairs of one model at each step; counts its work."""
+
+    def __init__(self, radii: np.ndarray, rule: str = "walls"):
+        if rule not in ("walls", "overlap"):
+            raise ValueError(f"unknown contact rule {rule!r}")
+        self.r = np.asarray(radii, dtype=float)
+        self.rule = rule
+        self.skin = SKIN * float(self.r.max()) if len(self.r) else 0.0
+        self._list_p = None
+        self._list_alive = None
+        self._cand = (np.zeros(0, int), np.zeros(0, int))
+        self._vis_p = None
+        self._vis_pairs = None
+        self._vis_mask = None
+        self.list_builds = 0
+        self.visibility_evaluations = 0
+
+    def candidates(self, p: np.ndarray, alive: np.ndarray):
+        """Candidate pairs (i < j) of alive bubbles within r_i + r_j + skin."""
+        stale = (self._list_p is None or not np.array_equal(alive, self._list_alive)
+                 or np.max(np.sum((p[alive] - self._list_p[alive]) ** 2, axis=1), initial=0.0)
+                 > (0.5 * self.skin) ** 2)
+        if stale:
+            idx = np.flatnonzero(alive)
+            if len(idx) < 2:
+                pairs = np.zeros((0, 2), int)
+            else:
+                tree = cKDTree(p[idx])
+                pairs = tree.query_pairs(2.0 * self.r[idx].max() + self.skin, output_type="ndarray")
+                pairs = idx[pairs]
+            i, j = pairs[:, 0], pairs[:, 1]
+            d2 = np.sum((p[j] - p[i]) ** 2, axis=1)
+            keep = d2 < (self.r[i] + self.r[j] + self.skin) ** 2
+            i, j = i[keep], j[keep]
+            order = np.lexsort((j, i))
+            self._cand = (i[order], j[order])
+            self._list_p, self._list_alive = p.copy(), alive.copy()
+            self.list_builds += 1
+        return self._cand
+
+    def overlapping(self, p: np.ndarray, alive: np.ndarray):
+        """Pairs (i < j) of alive bubbles with |p_j - p_i| < r_i + r_j, sorted."""
+        i, j = self.candidates(p, alive)
+        d2 = np.sum((p[j] - p[i]) ** 2, axis=1)
+        keep = d2 < (self.r[i] + self.r[j]) ** 2
+        return i[keep], j[keep]
+
+    def find(self, p: np.ndarray, alive: np.ndarray):
+        """The spring pairs (i, j), i < j, under this finder's rule."""
+        i, j = self.overlapping(p, alive)
+        if self.rule == "overlap" or len(i) == 0:
+            return i, j
+        key = i * len(self.r) + j
+        reuse = (self._vis_pairs is not None and np.array_equal(key, self._vis_pairs)
+                 and np.max(np.sum((p - self._vis_p) ** 2, axis=1))
+                 < (REUSE_DISTANCE * self.r.min()) ** 2)
+        if not reuse:
+            self._vis_mask = visible_walls(p, self.r, i, j)
+            self._vis_p, self._vis_pairs = p.copy(), key
+            self.visibility_evaluations += 1
+        return i[self._vis_mask], j[self._vis_mask]
+
+
+def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """For overlapping pairs (i, j): whether their wall is visible, (m,) bool.
+
+    A point x of the wall of i and j belongs to their shared face unless a third bubble
+    k has a smaller power there: |x-p_k|² - r_k² < |x-p_i|² - r_i² (= that of j on the
+    wall). Only bubbles k overlapping both i and j can do that. In the wall's plane each
+    such k is a half-plane; the face is non-empty iff the disk meets all of them. A pair
+    where one sphere holds the other (no circle of contact) counts as a contact, so the
+    spring can push them apart.
+    """
+    m = len(i)
+    n_b = len(r)
+    normal, c, rho2 = wall_planes(p, r, i, j)
+    visible = np.ones(m, bool)
+    held = rho2 <= 0.0
+    rho = np.sqrt(np.maximum(rho2, 0.0))
+    if m == 0:
+        return visible
+    # third bubbles overlapping both: nonzeros of A[i] * A[j]
+    adj = sp.coo_matrix((np.ones(2 * m), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                        shape=(n_b, n_b)).tocsr()
+    common = adj[i].multiply(adj[j]).tocoo()
+    q, k = common.row, common.col
+    if len(q) == 0:
+        return visible
+    u1, u2 = plane_basis(normal)
+    e = p[k] - p[i[q]]                               # (t, 3), relative to p_i for precision
+    # 2 z·e <= |e|² - r_k² + r_i² with z = c n + a u1 + b u2 in the wall's plane
+    g = 2.0 * np.stack([np.einsum("ij,ij->i", u1[q], e), np.einsum("ij,ij->i", u2[q], e)], 1)
+    s = np.sum(e * e, 1) - r[k] ** 2 + r[i[q]] ** 2 - 2.0 * c[q] * np.einsum("ij,ij->i", normal[q], e)
+    gn = np.linalg.norm(g, axis=1)
+    scale = r[i[q]] + r[j[q]]
+    flat = gn < 1e-12 * scale                         # k on the line through i and j
+    dist = np.where(flat, np.where(s >= 0, np.inf, -np.inf), s / np.maximum(gn, 1e-300))
+    killed = dist <= -rho[q]                          # this half-plane misses the disk
+    visible[np.unique(q[killed])] = False
+    cuts = ~killed & (dist < rho[q]) & ~flat & visible[q]
+    q, gu, dist = q[cuts], g[cuts] / gn[cuts, None], dist[cuts]
+    # group the cutting lines by pair, then test pairs with the same number of lines together
+    order = np.argsort(q, kind="stable")
+    q, gu, dist = q[order], gu[order], dist[order]
+    pairs, start, count = np.unique(q, return_index=True, return_counts=True)
+    for cnt in np.unique(count):
+        sel = np.flatnonzero(count == cnt)
+        for lo in range(0, len(sel), _CHUNK):
+            chunk = sel[lo:lo + _CHUNK]
+            rows = start[chunk][:, None] + np.arange(cnt)[None, :]
+            score = _best_slack(gu[rows], dist[rows], rho[pairs[chunk]])
+            tol = VISIBILITY_SLACK * (r[i[pairs[chunk]]] + r[j[pairs[chunk]]])
+            visible[pairs[chunk]] = score >= -tol
+    visible[held] = True
+    return visible
+
+
+def _best_slack(g: np.ndarray, s: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    """max over y of min(s_l - g_l·y, rho - |y|) at the candidate vertices, (b,).
+
+    g : (b, c, 2) unit normals, s : (b, c) offsets of the half-planes g·y <= s; the disk
+    is |y| <= rho. If the region is non-empty one of its vertices is a candidate: the
+    disk centre (no line touches the region), a line-circle or a line-line crossing.
+    """
+    b, cnt, _ = g.shape
+    cands = [np.zeros((b, 1, 2))]
+    foot = g * s[..., None]
+    t = np.sqrt(np.maximum(rho[:, None] ** 2 - s ** 2, 0.0))[..., None]
+    perp = np.stack([-g[..., 1], g[..., 0]], -1)
+    cands += [foot + t * perp, foot - t * perp]
+    if cnt > 1:
+        a, c = np.triu_indices(cnt, 1)
+        ga, gc, sa, sc = g[:, a], g[:, c], s[:, a], s[:, c]
+        det = ga[..., 0] * gc[..., 1] - ga[..., 1] * gc[..., 0]
+        ok = np.abs(det) > 1e-12
+        det = np.where(ok, det, 1.0)
+        y = np.stack([(sa * gc[..., 1] - sc * ga[..., 1]) / det,
+                      (ga[..., 0] * sc - gc[..., 0] * sa) / det], -1)
+        cands.append(np.where(ok[..., None], y, 0.0))
+    y = np.concatenate(cands, axis=1)                          # (b, q, 2)
+    slack = s[:, None, :] - np.einsum("bqd,bld->bql", y, g)    # (b, q, c)
+    worst = np.minimum(slack.min(axis=2), rho[:, None] - np.linalg.norm(y, axis=2))
+    return worst.max(axis=1)

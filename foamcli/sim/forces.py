@@ -1,0 +1,87 @@
+"""Forces of the spring foam and their Jacobians (thesis 5.2-5.16, model.md §3-4).
+
+All functions take plain arrays: p, v (n, 3) in m and m/s, radii (n,) in m, and the
+spring pairs i, j (m,) with i < j. Blocks are (m, 3, 3).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .formations import rest_length
+
+COINCIDENT = 1e-9     # centres closer than this x rest length are treated as coincident
+
+
+def scatter(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """Sum rows of ``values`` (m, 3) into (n, 3) by ``index`` (faster than np.add.at)."""
+    out = np.empty((n, values.shape[1]))
+    for c in range(values.shape[1]):
+        out[:, c] = np.bincount(index, weights=values[:, c], minlength=n)
+    return out
+
+
+class Springs:
+    """Geometry of the springs at one configuration: directions, lengths, rest lengths."""
+
+    def __init__(self, p: np.ndarray, radii: np.ndarray, i: np.ndarray, j: np.ndarray):
+        self.i, self.j = i, j
+        self.rest = rest_length(radii[i], radii[j])                 # L_ij (5.2)
+        d = p[j] - p[i]
+        length = np.linalg.norm(d, axis=1)
+        tiny = length < COINCIDENT * self.rest
+        # coincident centres: the direction is undefined; pick a fixed one per pair so that
+        # the pair is pushed apart along a reproducible axis instead of producing NaN
+        fallback = np.stack([np.ones(len(i)), 0.5 * np.sin(i + 2.0 * j), 0.5 * np.cos(i - j)], 1)
+        d = np.where(tiny[:, None], fallback, d)
+        self.length = np.where(tiny, COINCIDENT * self.rest, length)
+        self.n = d / np.linalg.norm(d, axis=1, keepdims=True)
+        self.coincident = tiny
+
+    def energy(self, k_s: float) -> float:
+        """Spring energy, J: sum of 1/2 k_s (l - L)² (5.3)."""
+        return 0.5 * k_s * float(np.sum((self.length - self.rest) ** 2))
+
+    def forces(self, k_s: float, n_bubbles: int) -> np.ndarray:
+        """Spring forces (n, 3), N: f_i = +k_s (l - L) n_ij (5.4 with its sign typo fixed)."""
+        f = (k_s * (self.length - self.rest))[:, None] * self.n
+        return scatter(self.i, f, n_bubbles) - scatter(self.j, f, n_bubbles)
+
+    def stiffness_blocks(self, k_s: float, clamped: bool) -> np.ndarray:
+        """K_ij = k_s [n nᵀ + (1 - L/l)(I - n nᵀ)] = ∂f_i/∂p_j (5.16), (m, 3, 3).
+
+        ``clamped`` drops the negative transverse term of compressed springs (Choi & Ko
+        2002), so every K_ij is positive semi-definite and the system matrix definite.
+        """
+        transverse = 1.0 - self.rest / self.length
+        if clamped:
+            transverse = np.maximum(transverse, 0.0)
+        nn = self.n[:, :, None] * self.n[:, None, :]
+        eye = np.eye(3)[None]
+        return k_s * (nn + transverse[:, None, None] * (eye - nn))
+
+
+def degrees(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:
+    """|O_i|, the number of springs of each bubble, (n,)."""
+    return np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
+
+
+def laplacian_weights(i, j, deg) -> np.ndarray:
+    """Off-diagonal magnitudes of the normalised Laplacian, 1/sqrt(|O_i||O_j|) (5.8), (m,)."""
+    return 1.0 / np.sqrt(deg[i] * deg[j])
+
+
+def damping_forces(v: np.ndarray, i, j, deg, c_vis: float, c_lap: float,
+                   active: np.ndarray) -> np.ndarray:
+    """f_damp = -c_vis v - c_lap (L_norm ⊗ I₃) v (5.6), (n, 3); zero for inactive bubbles."""
+    n = len(v)
+    w = c_lap * laplacian_weights(i, j, deg)[:, None]
+    diag = c_vis + c_lap * (deg > 0)
+    f = -diag[:, None] * v + scatter(i, w * v[j], n) + scatter(j, w * v[i], n)
+    return f * active[:, None]
+
+
+def anchor_forces(p: np.ndarray, index, point, k, n: int) -> np.ndarray:
+    """Wire-frame springs of rest length 0: f = -k (p - slot), (n, 3)."""
+    if len(index) == 0:
+        return np.zeros((n, 3))
+    return scatter(index, -k[:, None] * (p[index] - point), n)

@@ -1,0 +1,144 @@
+"""One time step of the foam: backward Euler, the thesis's variant, symplectic Euler.
+
+Linearised backward Euler (Baraff & Witkin 1998; model.md §4), solved for v⁺:
+
+    (M - h ∂f/∂v - h² ∂f/∂p) v⁺ = M v + h (f_spring + f_grav + f_frame)     (5.13, corrected)
+    p⁺ = p + h v⁺                                                             (5.17)
+
+Damping is linear in v, so it belongs on the left only. ``thesis`` keeps the thesis's
+literal right-hand side M v + h f, which counts damping a second time. ``symplectic-euler``
+is the explicit baseline v⁺ = v + h M⁻¹ f(p, v), p⁺ = p + h v⁺.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SimulationError
+from .contacts import ContactFinder
+from .forces import Springs, anchor_forces, damping_forces, degrees, laplacian_weights
+from .model import Model, State
+from .system import BlockAssembler, solve
+
+INTEGRATORS = ("backward-euler", "thesis", "symplectic-euler")
+RUNAWAY = 100.0     # a bubble that moves this many radii in one step has diverged
+
+
+@dataclass
+class StepReport:
+    contacts: int
+    cg_iterations: int
+    residual: float
+
+
+class FoamSolver:
+    """Advances a State by one step of the model; keeps counters of its work.
+
+    Counters: ``steps``, ``cg_iterations`` (total), ``matrix_builds``, and the
+    contact finder's ``list_builds`` / ``visibility_evaluations``.
+    """
+
+    def __init__(self, model: Model):
+        self.model = model
+        prm = model.params
+        if prm.integrator not in INTEGRATORS:
+            raise ValueError(f"unknown integrator {prm.integrator!r}")
+        self.finder = ContactFinder(model.radii, prm.contacts)
+        self.assembler = BlockAssembler()
+        self.steps = 0
+        self.cg_iterations = 0
+        self.matrix_builds = 0
+        self.last = StepReport(0, 0, 0.0)
+        self.pairs = (np.zeros(0, int), np.zeros(0, int))
+
+    # -- forces ----------------------------------------------------------------------
+    def active_anchors(self, alive: np.ndarray, t: float):
+        m = self.model
+        on = alive[m.anchor_index] & (t < m.anchor_release)
+        return m.anchor_index[on], m.anchor_point[on], m.anchor_k[on]
+
+    def energy(self, state: State) -> float:
+        """Kinetic + spring + gravity + frame energy, J, of the alive bubbles."""
+        m, prm = self.model, self.model.params
+        alive = state.alive
+        i, j = self.finder.find(state.p, alive)
+        e = 0.5 * float(np.sum(m.masses[alive] * np.sum(state.v[alive] ** 2, axis=1)))
+        e += Springs(state.p, m.radii, i, j).energy(prm.stiffness)
+        e -= float(np.sum(m.masses[alive] * (state.p[alive] @ prm.gravity)))
+        idx, pt, k = self.active_anchors(alive, state.t)
+        e += 0.5 * float(np.sum(k * np.sum((state.p[idx] - pt) ** 2, axis=1)))
+        return e
+
+    # -- the step --------------------------------------------------------------------
+    def step(self, state: State) -> State:
+        """The state one step of dt later; raises SimulationError on divergence."""
+        m, prm = self.model, self.model.params
+        h, n = prm.dt, m.n
+        alive = m.spawn <= state.t + 1e-9 * h
+        p, v = state.p, state.v
+        i, j = self.finder.find(p, alive)
+        self.pairs = (i, j)
+        springs = Springs(p, m.radii, i, j)
+        deg = degrees(i, j, n)
+        a_idx, a_pt, a_k = self.active_anchors(alive, state.t)
+        f = springs.forces(prm.stiffness, n) + anchor_forces(p, a_idx, a_pt, a_k, n)
+        f += m.masses[:, None] * prm.gravity[None, :]
+        f *= alive[:, None]
+        iterations, residual = 0, 0.0
+
+        if prm.integrator == "symplectic-euler":
+            f += damping_forces(v, i, j, deg, prm.c_vis, prm.c_lap, alive)
+            v_new = v + h * f / m.masses[:, None] * alive[:, None]
+        else:
+            K = springs.stiffness_blocks(prm.stiffness, clamped=prm.jacobian == "clamped")
+            eye = np.eye(3)[None]
+            damp = (prm.c_vis + prm.c_lap * (deg > 0)) * alive
+            k_frame = np.bincount(a_idx, weights=a_k, minlength=n)
+            sumK = np.zeros((n, 9))
+            K9 = K.reshape(-1, 9)
+            for c in range(9):
+                sumK[:, c] = np.bincount(i, weights=K9[:, c], minlength=n) \
+                    + np.bincount(j, weights=K9[:, c], minlength=n)
+            diag = (m.masses + h * damp + h * h * k_frame)[:, None, None] * eye \
+                + h * h * sumK.reshape(n, 3, 3)
+            w = laplacian_weights(i, j, deg) if len(i) else np.zeros(0)
+            off = -(h * prm.c_lap * w)[:, None, None] * eye - h * h * K
+            A = self.assembler.assemble(n, i, j, diag, off)
+            self.matrix_builds += 1
+            rhs = m.masses[:, None] * v + h * f
+            if prm.integrator == "thesis":
+                rhs += h * damping_forces(v, i, j, deg, prm.c_vis, prm.c_lap, alive)
+            x, info = solve(A, rhs.ravel(), v.ravel(), prm.solver, prm.rtol, prm.max_iter,
+                            prm.preconditioner, diag)
+            iterations, residual = info.iterations, info.residual
+            self.cg_iterations += iterations
+            if not info.converged:
+                r = (rhs.ravel() - A @ np.nan_to_num(x)).reshape(n, 3)
+                worst = np.argsort(-np.linalg.norm(r, axis=1))[:5]
+                what = (f"CG did not converge in {prm.max_iter} iterations" if prm.solver == "cg"
+                        else "the direct solve failed")
+                raise SimulationError(f"{what} (relative residual {residual:.3g}); "
+                                      "try a smaller dt, jacobian: clamped, or more max_iter",
+                                      state.step, state.t, [int(b) for b in worst])
+            v_new = x.reshape(n, 3)
+            v_new = np.where(alive[:, None], v_new, v)
+
+        p_new = p + h * v_new * alive[:, None]
+        self._check(state, p_new, v_new, alive)
+        self.steps += 1
+        self.last = StepReport(len(i), iterations, residual)
+        t_new = (state.step + 1) * h
+        return State(p_new, v_new, m.spawn <= t_new + 1e-9 * h, t_new, state.step + 1)
+
+    def _check(self, state: State, p_new, v_new, alive):
+        bad = ~(np.all(np.isfinite(p_new), axis=1) & np.all(np.isfinite(v_new), axis=1))
+        if bad.any():
+            raise SimulationError("a position or velocity became NaN or infinite",
+                                  state.step, state.t, np.flatnonzero(bad).tolist())
+        jump = np.linalg.norm(p_new - state.p, axis=1) > RUNAWAY * self.model.radii
+        if jump.any():
+            raise SimulationError(f"the simulation diverged: bubbles moved more than {RUNAWAY:g} "
+                                  "radii in one step; try a smaller dt or jacobian: clamped",
+                                  state.step, state.t, np.flatnonzero(jump).tolist())
+

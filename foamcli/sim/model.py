@@ -1,0 +1,165 @@
+"""Static description of a foam (``Model``) apart from its time-varying ``State``.
+
+Bubble order (interfaces.md): explicit ``bubbles`` in file order, then each formation's
+bubbles in spawn order, then each foam's.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .formations import formation_normals, rest_length
+from .foam import grow_foam
+
+AIR_DENSITY = 1.2          # kg/m³ at room temperature
+FILM_DENSITY = 1000.0      # kg/m³, soapy water
+FILM_THICKNESS = 1.0e-6    # m, a typical soap film (interference colours: 0.1-2 µm)
+FRAME_STIFFNESS_FACTOR = 20.0   # default wire-frame spring = 20 x k_s
+
+
+def default_mass(radius):
+    """Mass of a bubble of this radius, kg: the air it encloses plus its soap film.
+
+    The thesis gives no rule. A bubble's inertia is that of the air it carries along
+    (ρ_air 4/3 π r³) plus the film (ρ_water 4π r² t, t = 1 µm); for r = 5 cm that is
+    0.63 g + 0.03 g. Scale-aware: a small bubble is lighter and so reacts faster.
+    """
+    r = np.asarray(radius, dtype=float)
+    return AIR_DENSITY * 4.0 / 3.0 * np.pi * r ** 3 + FILM_DENSITY * 4.0 * np.pi * r ** 2 * FILM_THICKNESS
+
+
+@dataclass(frozen=True)
+class Params:
+    """Simulation settings (scene ``simulation:``)."""
+    dt: float
+    steps: int
+    stiffness: float
+    c_vis: float
+    c_lap: float
+    gravity: np.ndarray          # (3,) m/s², zeros when the scene leaves gravity out
+    integrator: str = "backward-euler"
+    jacobian: str = "clamped"
+    contacts: str = "walls"
+    solver: str = "cg"
+    rtol: float = 1e-6
+    max_iter: int = 500
+    preconditioner: str = "jacobi"
+
+
+@dataclass
+class Model:
+    """What does not change during a run. Arrays are (n,) or (n, 3), SI units.
+
+    ``radii`` are the sphere radii used for contacts and drawing. They are kept equal to
+    each bubble's free radius for now; volume preservation (model.md §7) would derive
+    them from ``free_radii`` each step.
+    """
+    radii: np.ndarray
+    masses: np.ndarray
+    smoky: np.ndarray
+    spawn: np.ndarray
+    p0: np.ndarray
+    v0: np.ndarray
+    params: Params
+    # wire-frame springs holding formation bubbles to their slots
+    anchor_index: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    anchor_point: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    anchor_k: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    anchor_release: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    name: str = "untitled"
+
+    @property
+    def n(self) -> int:
+        return len(self.radii)
+
+    @property
+    def free_radii(self) -> np.ndarray:
+        return self.radii
+
+
+@dataclass
+class State:
+    """Time-varying data: positions, velocities (n, 3) and who has entered the scene."""
+    p: np.ndarray
+    v: np.ndarray
+    alive: np.ndarray
+    t: float = 0.0
+    step: int = 0
+
+    def copy(self) -> "State":
+        return State(self.p.copy(), self.v.copy(), self.alive.copy(), self.t, self.step)
+
+
+def params_from_scene(sim: dict) -> Params:
+    g = sim["gravity"]
+    return Params(
+        dt=sim["dt"], steps=sim["steps"], stiffness=sim["stiffness"],
+        c_vis=sim["damping"]["viscous"], c_lap=sim["damping"]["laplacian"],
+        gravity=np.zeros(3) if g is False else np.asarray(g, dtype=float),
+        integrator=sim["integrator"], jacobian=sim["jacobian"], contacts=sim["contacts"],
+        solver=sim["solver"]["method"], rtol=sim["solver"]["rtol"],
+        max_iter=sim["solver"]["max_iter"], preconditioner=sim["solver"]["preconditioner"],
+    )
+
+
+def build_model(scene) -> Model:
+    """Expand a validated scene (``Scene`` or its ``data`` dict) into a Model."""
+    data = scene.data if hasattr(scene, "data") else scene
+    sim = data["simulation"]
+    params = params_from_scene(sim)
+    pos, vel, rad, mass, smoky, spawn = [], [], [], [], [], []
+    anchors = []    # (index, point, k, release)
+
+    def add(p, r, v=(0.0, 0.0, 0.0), m=None, s=False, t=0.0):
+        pos.append(np.asarray(p, float)); vel.append(np.asarray(v, float)); rad.append(float(r))
+        mass.append(float(default_mass(r)) if m is None else float(m))
+        smoky.append(bool(s)); spawn.append(float(t))
+        return len(pos) - 1
+
+    for b in data["bubbles"]:
+        add(b["position"], b["radius"], b["velocity"], b["mass"], b["smoky"], b["spawn"])
+
+    seed = sim["seed"]
+    for fi, f in enumerate(data["formations"]):
+        rng = np.random.default_rng([seed, 1, fi])
+        r_out = f["radius"]
+        r_in = f["center_radius"] or r_out
+        center = np.asarray(f["center"], float)
+        normals = formation_normals(f["kind"])
+        slots = center + normals * rest_length(r_in, r_out)
+        k_frame = f["frame"]["stiffness"]
+        k_frame = FRAME_STIFFNESS_FACTOR * sim["stiffness"] if k_frame is None else k_frame
+        release = np.inf if f["frame"]["release"] is None else f["frame"]["release"]
+        for j, slot in enumerate(slots):
+            start = slot + f["jitter"] * r_out * rng.uniform(-1.0, 1.0, 3)
+            i = add(start, r_out, t=f["start"] + j * f["interval"])
+            if k_frame > 0:
+                anchors.append((i, slot, k_frame, release))
+        start = center + f["jitter"] * r_out * rng.uniform(-1.0, 1.0, 3)
+        add(start, r_in, s=f["smoky"], t=f["start"] + len(slots) * f["interval"])
+
+    for fi, f in enumerate(data["foam"]):
+        fseed = f["seed"] if f["seed"] is not None else [seed, 2, fi]
+        p, r = grow_foam(f["count"], f["radius"][0], f["radius"][1], f["center"],
+                         np.random.default_rng(fseed))
+        for x, rr in zip(p, r):
+            add(x, rr, t=f["spawn"])
+
+    n = len(pos)
+    model = Model(
+        radii=np.array(rad), masses=np.array(mass), smoky=np.array(smoky, bool),
+        spawn=np.array(spawn), p0=np.array(pos).reshape(n, 3), v0=np.array(vel).reshape(n, 3),
+        params=params, name=data["name"],
+    )
+    if anchors:
+        model.anchor_index = np.array([a[0] for a in anchors], int)
+        model.anchor_point = np.array([a[1] for a in anchors], float)
+        model.anchor_k = np.array([a[2] for a in anchors], float)
+        model.anchor_release = np.array([a[3] for a in anchors], float)
+    return model
+
+
+def initial_state(model: Model) -> State:
+    alive = model.spawn <= 0.0
+    return State(model.p0.copy(), model.v0.copy(), alive, 0.0, 0)

@@ -1,0 +1,79 @@
+"""The trajectory file of ``foamsim simulate`` (interfaces.md): a NumPy .npz."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import FoamError, SceneError
+from ..atomic import atomic_path
+
+# key -> (number of dimensions, dtype kind) of the interfaces.md table
+_KEYS = {"t": (1, "f"), "step": (1, "i"), "positions": (3, "f"), "velocities": (3, "f"),
+         "radii": (1, "f"), "masses": (1, "f"), "smoky": (1, "b"), "alive": (2, "b")}
+
+
+@dataclass
+class Trajectory:
+    """Records of a run. F records of N bubbles; shapes as in interfaces.md."""
+    t: np.ndarray            # (F,) s
+    step: np.ndarray         # (F,) int64
+    positions: np.ndarray    # (F, N, 3) m
+    velocities: np.ndarray   # (F, N, 3) m/s
+    radii: np.ndarray        # (N,) m
+    masses: np.ndarray       # (N,) kg
+    smoky: np.ndarray        # (N,) bool
+    alive: np.ndarray        # (F, N) bool
+    complete: bool = True    # False when the run stopped early (see message)
+    message: str = ""
+
+    @property
+    def frames(self) -> int:
+        return len(self.t)
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the .npz under a temporary name, then rename it into place."""
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(
+                    fh, t=self.t.astype(np.float64), step=self.step.astype(np.int64),
+                    positions=self.positions.astype(np.float64),
+                    velocities=self.velocities.astype(np.float64),
+                    radii=self.radii.astype(np.float64), masses=self.masses.astype(np.float64),
+                    smoky=self.smoky.astype(bool), alive=self.alive.astype(bool),
+                    complete=np.array(self.complete), message=np.array(self.message))
+                fh.flush()
+                os.fsync(fh.fileno())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Trajectory":
+        """Read and check a trajectory file; a bad one is a SceneError (exit 2)."""
+        path = os.fspath(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except FileNotFoundError:
+            raise SceneError("no such trajectory file", path) from None
+        except (OSError, ValueError) as exc:
+            raise SceneError(f"not a trajectory file (.npz): {exc}", path) from None
+        for key, (ndim, kind) in _KEYS.items():
+            if key not in arrays:
+                raise SceneError(f"trajectory has no '{key}' array", path, key=key)
+            a = arrays[key]
+            if a.ndim != ndim or a.dtype.kind != kind:
+                raise SceneError(f"expected {ndim}-d {kind} array, got {a.ndim}-d {a.dtype}",
+                                 path, key=key)
+        f, n = arrays["positions"].shape[:2]
+        if arrays["positions"].shape[2] != 3 or arrays["velocities"].shape != (f, n, 3) \
+                or arrays["alive"].shape != (f, n) or len(arrays["t"]) != f \
+                or len(arrays["radii"]) != n:
+            raise SceneError("trajectory arrays disagree in shape", path)
+        return cls(arrays["t"], arrays["step"], arrays["positions"], arrays["velocities"],
+                   arrays["radii"], arrays["masses"], arrays["smoky"], arrays["alive"],
+                   bool(arrays.get("complete", np.array(True))),
+                   str(arrays.get("message", np.array(""))))
+
+
+class TrajectoryError(FoamError):
+    pass
