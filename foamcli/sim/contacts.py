@@ -127,28 +127,62 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray) ->
     visible[np.unique(q[killed])] = False
     cuts = ~killed & (dist < rho[q]) & ~flat & visible[q]
     q, gu, dist = q[cuts], g[cuts] / gn[cuts, None], dist[cuts]
-    # group the cutting lines by pair, then test pairs with the same number of lines together
-    order = np.argsort(q, kind="stable")
+    # per pair, the cutting lines sorted from the deepest cut outwards, padded to one width
+    order = np.lexsort((dist, q))
     q, gu, dist = q[order], gu[order], dist[order]
     pairs, start, count = np.unique(q, return_index=True, return_counts=True)
-    for cnt in np.unique(count):
-        sel = np.flatnonzero(count == cnt)
-        for lo in range(0, len(sel), _CHUNK):
-            chunk = sel[lo:lo + _CHUNK]
-            rows = start[chunk][:, None] + np.arange(cnt)[None, :]
-            score = _best_slack(gu[rows], dist[rows], rho[pairs[chunk]])
-            tol = VISIBILITY_SLACK * (r[i[pairs[chunk]]] + r[j[pairs[chunk]]])
-            visible[pairs[chunk]] = score >= -tol
+    width = int(count.max()) if len(count) else 0
+    slot = np.arange(len(q)) - np.repeat(start, count)
+    G = np.tile([1.0, 0.0], (len(pairs), width, 1))
+    S = np.full((len(pairs), width), np.inf)
+    G[np.repeat(np.arange(len(pairs)), count), slot] = gu
+    S[np.repeat(np.arange(len(pairs)), count), slot] = dist
+    rho_p = rho[pairs]
+    tol = VISIBILITY_SLACK * (r[i[pairs]] + r[j[pairs]])
+    visible[pairs] = _disk_meets_halfplanes(G, S, rho_p, tol)
     visible[held] = True
     return visible
 
 
-def _best_slack(g: np.ndarray, s: np.ndarray, rho: np.ndarray) -> np.ndarray:
-    """max over y of min(s_l - g_l·y, rho - |y|) at the candidate vertices, (b,).
+def _disk_meets_halfplanes(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: np.ndarray):
+    """Whether {|y| <= rho} ∩ {G_l·y <= S_l for all l} is non-empty, (b,) bool.
 
-    g : (b, c, 2) unit normals, s : (b, c) offsets of the half-planes g·y <= s; the disk
-    is |y| <= rho. If the region is non-empty one of its vertices is a candidate: the
-    disk centre (no line touches the region), a line-circle or a line-line crossing.
+    G : (b, w, 2) unit normals, S : (b, w) offsets, sorted deepest cut first and padded
+    with S = inf. Active set: decide with the first K lines — if they already leave
+    nothing, the pair is hidden; if the centroid of their feasible vertices meets every
+    line, it is visible — and double K for the pairs still open. At K = w it is exact.
+    """
+    b, w, _ = G.shape
+    result = np.zeros(b, bool)
+    open_ = np.arange(b)
+    k = 4
+    while len(open_):
+        k = min(k, w)
+        for lo in range(0, len(open_), _CHUNK):
+            idx = open_[lo:lo + _CHUNK]
+            g, s = G[idx, :k], np.where(np.isfinite(S[idx, :k]), S[idx, :k], 4.0 * rho[idx, None])
+            y = _vertices(g, s, rho[idx])                                    # (c, q, 2)
+            slack = s[:, None, :] - np.einsum("cqd,cld->cql", y, g)
+            ok = (np.minimum(slack.min(axis=2), rho[idx, None] - np.linalg.norm(y, axis=2))
+                  >= -tol[idx, None])
+            any_ok = ok.any(axis=1)
+            centroid = (y * ok[..., None]).sum(axis=1) / np.maximum(ok.sum(axis=1), 1)[:, None]
+            all_s = np.where(np.isfinite(S[idx]), S[idx], np.inf)
+            meets_all = (all_s - np.einsum("cd,cld->cl", centroid, G[idx])).min(axis=1) >= -tol[idx]
+            result[idx] = any_ok & (meets_all | (k >= w))
+            # decided: hidden (no vertex), visible (centroid meets all), or exact (k = w)
+            undecided = any_ok & ~meets_all & (k < w)
+            open_[lo:lo + _CHUNK] = np.where(undecided, idx, -1)
+        open_ = open_[open_ >= 0]
+        k *= 2
+    return result
+
+
+def _vertices(g: np.ndarray, s: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    """Candidate vertices of a disk cut by half-planes, (b, q, 2).
+
+    If the region is non-empty one of these lies in it: the disk centre (no line touches
+    the region), a line-circle crossing, or a line-line crossing.
     """
     b, cnt, _ = g.shape
     cands = [np.zeros((b, 1, 2))]
@@ -165,7 +199,4 @@ def _best_slack(g: np.ndarray, s: np.ndarray, rho: np.ndarray) -> np.ndarray:
         y = np.stack([(sa * gc[..., 1] - sc * ga[..., 1]) / det,
                       (ga[..., 0] * sc - gc[..., 0] * sa) / det], -1)
         cands.append(np.where(ok[..., None], y, 0.0))
-    y = np.concatenate(cands, axis=1)                          # (b, q, 2)
-    slack = s[:, None, :] - np.einsum("bqd,bld->bql", y, g)    # (b, q, c)
-    worst = np.minimum(slack.min(axis=2), rho[:, None] - np.linalg.norm(y, axis=2))
-    return worst.max(axis=1)
+    return np.concatenate(cands, axis=1)

@@ -71,63 +71,76 @@ class FoamSolver:
         return e
 
     # -- the step --------------------------------------------------------------------
+    def forces(self, state: State):
+        """Contacts and the non-damping forces at ``state``: (alive, (i, j), springs, f)."""
+        m, prm = self.model, self.model.params
+        n = m.n
+        alive = m.spawn <= state.t + 1e-9 * prm.dt
+        i, j = self.pairs = self.finder.find(state.p, alive)
+        springs = Springs(state.p, m.radii, i, j)
+        a_idx, a_pt, a_k = self.active_anchors(alive, state.t)
+        f = springs.forces(prm.stiffness, n) + anchor_forces(state.p, a_idx, a_pt, a_k, n)
+        f += m.masses[:, None] * prm.gravity[None, :]
+        return alive, (i, j), springs, f * alive[:, None]
+
+    def build_system(self, state: State):
+        """The implicit system at ``state``: A (BSR, 3n x 3n), rhs (3n,), diagonal blocks (n, 3, 3)."""
+        m, prm = self.model, self.model.params
+        h, n = prm.dt, m.n
+        alive, (i, j), springs, f = self.forces(state)
+        deg = degrees(i, j, n)
+        K = springs.stiffness_blocks(prm.stiffness, clamped=prm.jacobian == "clamped")
+        eye = np.eye(3)[None]
+        damp = (prm.c_vis + prm.c_lap * (deg > 0)) * alive
+        a_idx, _, a_k = self.active_anchors(alive, state.t)
+        k_frame = np.bincount(a_idx, weights=a_k, minlength=n)
+        K9 = K.reshape(-1, 9)
+        sumK = np.stack([np.bincount(i, weights=K9[:, c], minlength=n)
+                         + np.bincount(j, weights=K9[:, c], minlength=n) for c in range(9)], 1)
+        # A = M - h ∂f/∂v - h² ∂f/∂p: diagonal (m + h c_i + h² k_frame) I + h² Σ_j K_ij,
+        # off-diagonal -h c_lap / sqrt(|O_i||O_j|) I - h² K_ij   (5.14-5.16)
+        diag = (m.masses + h * damp + h * h * k_frame)[:, None, None] * eye \
+            + h * h * sumK.reshape(n, 3, 3)
+        w = laplacian_weights(i, j, deg) if len(i) else np.zeros(0)
+        off = -(h * prm.c_lap * w)[:, None, None] * eye - h * h * K
+        A = self.assembler.assemble(n, i, j, diag, off)
+        self.matrix_builds += 1
+        rhs = m.masses[:, None] * state.v + h * f
+        if prm.integrator == "thesis":      # the thesis's literal (5.13): damping counted again
+            rhs += h * damping_forces(state.v, i, j, deg, prm.c_vis, prm.c_lap, alive)
+        return A, rhs.ravel(), diag
+
     def step(self, state: State) -> State:
         """The state one step of dt later; raises SimulationError on divergence."""
         m, prm = self.model, self.model.params
         h, n = prm.dt, m.n
-        alive = m.spawn <= state.t + 1e-9 * h
         p, v = state.p, state.v
-        i, j = self.finder.find(p, alive)
-        self.pairs = (i, j)
-        springs = Springs(p, m.radii, i, j)
-        deg = degrees(i, j, n)
-        a_idx, a_pt, a_k = self.active_anchors(alive, state.t)
-        f = springs.forces(prm.stiffness, n) + anchor_forces(p, a_idx, a_pt, a_k, n)
-        f += m.masses[:, None] * prm.gravity[None, :]
-        f *= alive[:, None]
         iterations, residual = 0, 0.0
-
         if prm.integrator == "symplectic-euler":
-            f += damping_forces(v, i, j, deg, prm.c_vis, prm.c_lap, alive)
+            alive, (i, j), _, f = self.forces(state)
+            f = f + damping_forces(v, i, j, degrees(i, j, n), prm.c_vis, prm.c_lap, alive)
             v_new = v + h * f / m.masses[:, None] * alive[:, None]
         else:
-            K = springs.stiffness_blocks(prm.stiffness, clamped=prm.jacobian == "clamped")
-            eye = np.eye(3)[None]
-            damp = (prm.c_vis + prm.c_lap * (deg > 0)) * alive
-            k_frame = np.bincount(a_idx, weights=a_k, minlength=n)
-            sumK = np.zeros((n, 9))
-            K9 = K.reshape(-1, 9)
-            for c in range(9):
-                sumK[:, c] = np.bincount(i, weights=K9[:, c], minlength=n) \
-                    + np.bincount(j, weights=K9[:, c], minlength=n)
-            diag = (m.masses + h * damp + h * h * k_frame)[:, None, None] * eye \
-                + h * h * sumK.reshape(n, 3, 3)
-            w = laplacian_weights(i, j, deg) if len(i) else np.zeros(0)
-            off = -(h * prm.c_lap * w)[:, None, None] * eye - h * h * K
-            A = self.assembler.assemble(n, i, j, diag, off)
-            self.matrix_builds += 1
-            rhs = m.masses[:, None] * v + h * f
-            if prm.integrator == "thesis":
-                rhs += h * damping_forces(v, i, j, deg, prm.c_vis, prm.c_lap, alive)
-            x, info = solve(A, rhs.ravel(), v.ravel(), prm.solver, prm.rtol, prm.max_iter,
+            A, rhs, diag = self.build_system(state)
+            alive = m.spawn <= state.t + 1e-9 * h
+            x, info = solve(A, rhs, v.ravel(), prm.solver, prm.rtol, prm.max_iter,
                             prm.preconditioner, diag)
             iterations, residual = info.iterations, info.residual
             self.cg_iterations += iterations
             if not info.converged:
-                r = (rhs.ravel() - A @ np.nan_to_num(x)).reshape(n, 3)
+                r = (rhs - A @ np.nan_to_num(x)).reshape(n, 3)
                 worst = np.argsort(-np.linalg.norm(r, axis=1))[:5]
                 what = (f"CG did not converge in {prm.max_iter} iterations" if prm.solver == "cg"
                         else "the direct solve failed")
                 raise SimulationError(f"{what} (relative residual {residual:.3g}); "
                                       "try a smaller dt, jacobian: clamped, or more max_iter",
                                       state.step, state.t, [int(b) for b in worst])
-            v_new = x.reshape(n, 3)
-            v_new = np.where(alive[:, None], v_new, v)
+            v_new = np.where(alive[:, None], x.reshape(n, 3), v)
 
         p_new = p + h * v_new * alive[:, None]
         self._check(state, p_new, v_new, alive)
         self.steps += 1
-        self.last = StepReport(len(i), iterations, residual)
+        self.last = StepReport(len(self.pairs[0]), iterations, residual)
         t_new = (state.step + 1) * h
         return State(p_new, v_new, m.spawn <= t_new + 1e-9 * h, t_new, state.step + 1)
 

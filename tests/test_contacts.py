@@ -1,0 +1,135 @@
+"""Contact rules (model.md §2, §7): the neighbour list, the visible-wall test, the 500-bubble foam."""
+import numpy as np
+import pytest
+
+from foamcli import build_model, simulate
+from foamcli.sim.contacts import ContactFinder, visible_walls
+from foamcli.walls import plane_basis, wall_planes
+from conftest import radius_of_gyration, scene
+
+
+def brute_force_overlaps(p, r):
+    i, j = np.triu_indices(len(p), 1)
+    keep = np.linalg.norm(p[j] - p[i], axis=1) < r[i] + r[j]
+    return i[keep], j[keep]
+
+
+def sampled_visibility(p, r, i, j, samples=40000, seed=0):
+    """Independent check: dense random points on each wall's disk, tested against every bubble."""
+    rng = np.random.default_rng(seed)
+    n, c, rho2 = wall_planes(p, r, i, j)
+    u1, u2 = plane_basis(n)
+    out = []
+    for q in range(len(i)):
+        rad = np.sqrt(max(rho2[q], 0)) * np.sqrt(rng.uniform(0, 1, samples))
+        ang = rng.uniform(0, 2 * np.pi, samples)
+        x = p[i[q]] + c[q] * n[q] + (rad * np.cos(ang))[:, None] * u1[q] + (rad * np.sin(ang))[:, None] * u2[q]
+        power_i = np.sum((x - p[i[q]]) ** 2, 1) - r[i[q]] ** 2
+        power_all = np.sum((x[:, None, :] - p[None]) ** 2, 2) - r[None] ** 2
+        power_all[:, [i[q], j[q]]] = np.inf
+        out.append(bool(np.any(power_all.min(1) >= power_i)))
+    return np.array(out)
+
+
+def test_neighbour_list_finds_exactly_the_overlapping_pairs():
+    rng = np.random.default_rng(3)
+    p = rng.uniform(-0.3, 0.3, (300, 3))
+    r = rng.uniform(0.02, 0.06, 300)
+    finder = ContactFinder(r, "overlap")
+    alive = np.ones(300, bool)
+    for step in range(5):     # moving a little: the list is reused, the answer stays exact
+        got = finder.overlapping(p, alive)
+        want = brute_force_overlaps(p, r)
+        assert set(zip(*got)) == set(zip(*want))
+        p = p + rng.normal(0, 0.002, p.shape)
+    assert finder.list_builds < 5
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_visible_walls_agree_with_dense_sampling(seed):
+    rng = np.random.default_rng(seed)
+    n = 14
+    p = rng.uniform(-0.06, 0.06, (n, 3))
+    r = rng.uniform(0.03, 0.05, n)
+    i, j = brute_force_overlaps(p, r)
+    exact = visible_walls(p, r, i, j)
+    sampled = sampled_visibility(p, r, i, j, seed=seed)
+    # sampling can miss a sliver of a face but never sees one that is not there
+    assert not np.any(sampled & ~exact)
+    assert np.mean(exact == sampled) > 0.95
+    assert exact.sum() < len(exact)          # the crowd hides some walls
+
+
+def test_wall_behind_a_neighbour_is_hidden():
+    # three equal bubbles on a line: the outer two overlap, but their wall lies inside the middle one
+    p = np.array([[0.0, 0, 0], [0.04, 0, 0], [0.08, 0, 0]])
+    r = np.full(3, 0.05)
+    i, j = brute_force_overlaps(p, r)
+    vis = dict(zip(zip(i, j), visible_walls(p, r, i, j)))
+    assert vis[(0, 1)] and vis[(1, 2)] and not vis[(0, 2)]
+
+
+def test_cube_formation_walls_do_not_flicker_with_tiny_motion():
+    """Knife-edge of model.md §7: the wall decision must not depend on 1e-12 perturbations."""
+    from foamcli.sim.formations import formation_normals, rest_length
+    r = 0.05
+    p = np.vstack([formation_normals("cube") * rest_length(r, r), [[0, 0, 0]]])
+    radii = np.full(7, r)
+    i, j = brute_force_overlaps(p, radii)
+    base = visible_walls(p, radii, i, j)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = p + rng.normal(0, 1e-12, p.shape)
+        assert np.array_equal(visible_walls(q, radii, i, j), base)
+    centre_walls = base[(i == 6) | (j == 6)]
+    assert centre_walls.sum() == 6
+
+
+FOAM_500 = """
+    simulation: {{steps: {steps}, gravity: false, contacts: {rule}, stiffness: 50,
+                  damping: {{viscous: 0.5, laplacian: 0.5}}}}
+    foam: [{{count: 500, radius: [0.04, 0.06], seed: 4}}]
+"""
+
+
+def packed_radius_of_gyration(radii):
+    """Rg of a ball holding the bubbles at the Plateau spacing of a packed foam (FCC, nn = L ≈ r)."""
+    volume = np.sum(radii ** 3) / np.sqrt(2.0)
+    ball = (3 * volume / (4 * np.pi)) ** (1 / 3)
+    return np.sqrt(3 / 5) * ball
+
+
+def test_500_bubble_foam_settles_without_collapsing():
+    tr = simulate(scene(FOAM_500.format(steps=150, rule="walls")), every=50)
+    packed = packed_radius_of_gyration(tr.radii)
+    final = radius_of_gyration(tr.positions[-1])
+    assert 0.85 * packed < final < 1.25 * packed
+    # and it has settled: the size hardly changes over the last records
+    assert abs(radius_of_gyration(tr.positions[-2]) - final) < 0.03 * final
+
+
+def test_500_bubble_foam_with_overlap_rule_collapses():
+    """Records what the thesis's rule does to the same start (model.md §7): it collapses."""
+    tr = simulate(scene(FOAM_500.format(steps=150, rule="overlap")), every=50)
+    packed = packed_radius_of_gyration(tr.radii)
+    final = radius_of_gyration(tr.positions[-1])
+    assert final < 0.4 * packed
+    p = tr.positions[-1]
+    finder = ContactFinder(tr.radii, "overlap")
+    i, _ = finder.overlapping(p, np.ones(len(p), bool))
+    assert len(i) > 0.9 * len(p) * (len(p) - 1) / 2       # nearly every pair in contact
+
+
+def test_grown_foam_is_connected_without_deep_overlaps():
+    model = build_model(scene("foam: [{count: 200, radius: [0.02, 0.05], center: [1, 2, 3]}]"))
+    p, r = model.p0, model.radii
+    i, j = brute_force_overlaps(p, r)
+    # connected: one component in the overlap graph
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+    g = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(len(p), len(p)))
+    assert connected_components(g, directed=False)[0] == 1
+    from foamcli.sim.formations import rest_length
+    assert np.all(np.linalg.norm(p[j] - p[i], axis=1) >= 0.96 * rest_length(r[i], r[j]))
+    np.testing.assert_allclose(p.mean(axis=0), [1, 2, 3], atol=1e-12)
+    assert np.all((r >= 0.02) & (r <= 0.05))
