@@ -7,6 +7,7 @@ from dataclasses import dataclass
 # name -> (environment variable, default, what it bounds)
 _LIMITS = {
     "scene_bytes": ("FOAMSIM_MAX_SCENE_BYTES", 8 * 1024 * 1024, "scene file size in bytes"),
+    "gif_bytes": ("FOAMSIM_MAX_GIF_BYTES", 2 * 1024 ** 3, "bytes of GIF frames held in memory"),
     "bubbles": ("FOAMSIM_MAX_BUBBLES", 1_000_000, "bubbles in a scene"),
     "pixels": ("FOAMSIM_MAX_PIXELS", 7680 * 4320, "pixels in one frame (width x height)"),
     "frames": ("FOAMSIM_MAX_FRAMES", 100_000, "frames in one render"),

@@ -1,0 +1,212 @@
+"""Frame sinks: MP4 (H.264 through imageio-ffmpeg's ffmpeg), GIF (Pillow), PNG sequences.
+
+Every file is written under a temporary name in its own folder and renamed when whole;
+an error or interrupt removes the temporary file. MP4 frames stream into ffmpeg as they
+are drawn, so memory stays flat however long the animation. PNGs never touch ffmpeg.
+"""
+from __future__ import annotations
+
+import contextlib
+import glob
+import os
+import re
+
+import numpy as np
+
+from .atomic import atomic_path, temp_name
+from .errors import EncoderError, FoamError, SceneError
+
+FORMATS = ("mp4", "gif", "png")
+_HASHES = re.compile(r"#+")
+
+
+def format_of(output: str, override: str | None = None) -> str:
+    """The output format from the file name (or ``--format``)."""
+    if override:
+        return override
+    ext = os.path.splitext(output)[1].lower().lstrip(".")
+    if ext in FORMATS:
+        return ext
+    raise SceneError(f"cannot tell the format from the name: use .mp4, .gif, or a .png "
+                     "pattern like frames/f_####.png (or --format)", output)
+
+
+def frame_path(pattern: str, frame: int) -> str:
+    """``frames/f_####.png`` -> ``frames/f_0042.png`` (Blender's # padding)."""
+    runs = _HASHES.findall(os.path.basename(pattern))
+    if not runs:
+        stem, ext = os.path.splitext(pattern)
+        return f"{stem}_{frame:04d}{ext}"
+    run = runs[-1]
+    head, _, tail = pattern.rpartition(run)
+    return f"{head}{frame:0{len(run)}d}{tail}"
+
+
+def check_size(fmt: str, width: int, height: int, key_error) -> None:
+    """Refuse sizes the codec cannot take (never resize silently)."""
+    if fmt == "mp4" and (width % 2 or height % 2):
+        raise key_error("render.width" if width % 2 else "render.height",
+                        f"H.264 (yuv420p) needs an even width and height (got {width}x{height})")
+
+
+def ffmpeg_exe() -> str:
+    try:
+        import imageio_ffmpeg
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+    except Exception as exc:       # missing package or binary
+        raise EncoderError(f"foamsim: ffmpeg not found ({exc}); pip install imageio-ffmpeg, "
+                           "or set IMAGEIO_FFMPEG_EXE to an ffmpeg binary") from None
+    if not os.path.exists(exe):
+        raise EncoderError(f"foamsim: ffmpeg not found at {exe}; set IMAGEIO_FFMPEG_EXE")
+    return exe
+
+
+class Mp4Writer:
+    """H.264, yuv420p, CRF quality; frames are streamed into ffmpeg."""
+
+    def __init__(self, path: str, width: int, height: int, fps: float, crf: int = 20):
+        self.path, self.size = path, (width, height)
+        self._ctx = atomic_path(path)
+        self.tmp = self._ctx.__enter__()
+        import imageio_ffmpeg
+        ffmpeg_exe()
+        self._gen = imageio_ffmpeg.write_frames(
+            self.tmp, self.size, fps=fps, codec="libx264", pix_fmt_in="rgb24",
+            pix_fmt_out="yuv420p", quality=None, macro_block_size=1, ffmpeg_log_level="error",
+            output_params=["-crf", str(crf), "-movflags", "+faststart", "-f", "mp4"])
+        try:
+            self._gen.send(None)
+        except Exception as exc:
+            self._abort()
+            raise EncoderError(f"foamsim: ffmpeg could not start: {exc}") from None
+        self.frames = 0
+
+    def write(self, frame: np.ndarray) -> None:
+        try:
+            self._gen.send(np.ascontiguousarray(frame))
+        except Exception as exc:
+            self._abort()
+            raise EncoderError(f"foamsim: {self.path}: ffmpeg failed: {exc}") from None
+        self.frames += 1
+
+    def close(self) -> None:
+        try:
+            self._gen.close()
+        except Exception as exc:
+            self._abort()
+            raise EncoderError(f"foamsim: {self.path}: ffmpeg failed: {exc}") from None
+        if self.frames == 0:
+            self._abort()
+            raise FoamError(f"foamsim: {self.path}: no frames to write")
+        self._ctx.__exit__(None, None, None)
+
+    def _abort(self):
+        with contextlib.suppress(Exception):
+            self._gen.close()
+        with contextlib.suppress(Exception):
+            self._ctx.__exit__(FoamError, FoamError("aborted"), None)
+
+    abort = _abort
+
+
+class GifWriter:
+    """Animated GIF through Pillow: each frame is palettised as it arrives (1 byte a pixel)."""
+
+    def __init__(self, path: str, width: int, height: int, fps: float, crf: int = 0):
+        self.path = path
+        self.duration = max(20, int(round(1000.0 / fps / 10.0)) * 10)   # GIF counts in 10 ms
+        self._frames = []
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise FoamError(f"{path}: output folder {folder} does not exist")
+
+    def write(self, frame: np.ndarray) -> None:
+        from PIL import Image
+        self._frames.append(Image.fromarray(frame).quantize(colors=255, method=Image.Quantize.MEDIANCUT,
+                                                             dither=Image.Dither.FLOYDSTEINBERG))
+
+    def close(self) -> None:
+        if not self._frames:
+            raise FoamError(f"foamsim: {self.path}: no frames to write")
+        with atomic_path(self.path) as tmp:
+            first, rest = self._frames[0], self._frames[1:]
+            with open(tmp, "wb") as fh:
+                first.save(fh, format="GIF", save_all=True, append_images=rest,
+                           duration=self.duration, loop=0, disposal=1, optimize=False)
+                fh.flush()
+                os.fsync(fh.fileno())
+
+    def abort(self):
+        self._frames = []
+
+
+class PngSequenceWriter:
+    """One PNG per frame, named by the # pattern; each written whole, then renamed."""
+
+    def __init__(self, pattern: str, width: int, height: int, fps: float = 0, crf: int = 0):
+        self.pattern = pattern
+        folder = os.path.dirname(os.path.abspath(pattern))
+        os.makedirs(folder, exist_ok=True)
+        self.frame = 0
+
+    def path(self, frame: int) -> str:
+        return frame_path(self.pattern, frame)
+
+    def exists(self, frame: int) -> bool:
+        return os.path.exists(self.path(frame))
+
+    def write_frame(self, frame_index: int, image: np.ndarray) -> None:
+        from PIL import Image
+        with atomic_path(self.path(frame_index)) as tmp:
+            with open(tmp, "wb") as fh:
+                Image.fromarray(image).save(fh, format="PNG", compress_level=6)
+                fh.flush()
+                os.fsync(fh.fileno())
+
+    def close(self):
+        pass
+
+    def abort(self):
+        pass
+
+
+def open_writer(fmt: str, path: str, width: int, height: int, fps: float, crf: int):
+    cls = {"mp4": Mp4Writer, "gif": GifWriter, "png": PngSequenceWriter}[fmt]
+    return cls(path, width, height, fps, crf)
+
+
+def encode_sequence(pattern: str, output: str, fps: float = 30.0, crf: int = 20) -> int:
+    """Join the PNG frames matching ``pattern`` (in frame order) into ``output``; returns frames."""
+    from PIL import Image
+    glob_pattern = _HASHES.sub(lambda m: "[0-9]" * len(m.group(0)), pattern)
+    files = sorted(f for f in glob.glob(glob_pattern) if ".part-" not in f)
+    if not files:
+        raise SceneError(f"no frames match {pattern}", pattern)
+    with Image.open(files[0]) as im:
+        width, height = im.size
+    fmt = format_of(output)
+    if fmt == "png":
+        raise SceneError("encode writes .mp4 or .gif", output)
+    check_size(fmt, width, height, lambda key, msg: SceneError(msg, files[0]))
+    writer = open_writer(fmt, output, width, height, fps, crf)
+    try:
+        for f in files:
+            with Image.open(f) as im:
+                if im.size != (width, height):
+                    raise SceneError(f"frame is {im.size[0]}x{im.size[1]}, the first was "
+                                     f"{width}x{height}", f)
+                writer.write(np.asarray(im.convert("RGB")))
+        writer.close()
+    except BaseException:
+        writer.abort()
+        raise
+    return len(files)
+
+
+def leftover_temporaries(folder: str) -> list[str]:
+    """Temporary files (``.NAME.part-PID.ext``) in a folder, e.g. after ``kill -9``."""
+    return sorted(glob.glob(os.path.join(folder, ".*.part-*")))
+
+
+__all__ = ["format_of", "frame_path", "open_writer", "encode_sequence", "check_size",
+           "temp_name", "leftover_temporaries"]

@@ -1,0 +1,250 @@
+"""Draw bubbles into an off-screen framebuffer (model.md §5, after Sunkel, Kautz & Seidel 2004).
+
+The renderer takes plain arrays and assumes a moderngl context; it never makes one.
+Shaders are compiled with only the features the scene uses (#defines WALLS, SMOKE,
+ENVIRONMENT, WIREFRAME). Colours are linear in a half-float buffer, multisampled,
+resolved, and turned into sRGB by a last pass.
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from ..resources import resource_dir
+from .camera import view_projection
+from .mesh import icosphere, level_for
+
+WALL_TEXTURE_WIDTH = 1024
+LIGHT_DIR = (0.35, 1.0, 0.55)      # key light, world space (smoke shading, highlights)
+
+
+def shader_source(name: str, defines: dict[str, object], include_common: bool) -> str:
+    """GLSL source of shaders/NAME with #defines (and common.glsl) after the version line."""
+    folder = resource_dir("shaders")
+    with open(os.path.join(folder, name)) as fh:
+        body = fh.read()
+    head = "#version 330 core\n" + "".join(f"#define {k} {v}\n" for k, v in sorted(defines.items()))
+    if include_common:
+        with open(os.path.join(folder, "common.glsl")) as fh:
+            head += fh.read() + "\n"
+    return head + body
+
+
+class Renderer:
+    """Draws frames of one size and feature set; reuse it for every frame of a render."""
+
+    def __init__(self, ctx, width: int, height: int, *, samples: int = 4,
+                 environment: str | None = None, smoke: bool = False, walls: bool = True,
+                 wireframe: bool = False):
+        import moderngl
+        self.mgl = moderngl
+        self.ctx, self.width, self.height = ctx, width, height
+        self.samples = max(1, min(samples, ctx.max_samples or 1))
+        self.wireframe = wireframe
+        self.features = {k: 1 for k, on in (("WALLS", walls), ("SMOKE", smoke),
+                                              ("ENVIRONMENT", environment is not None),
+                                              ("WIREFRAME", wireframe)) if on}
+        self._programs: dict = {}
+        self.env_texture = None
+        if environment is not None:
+            from .environment import load_faces
+            size, faces = load_faces(environment)
+            self.env_texture = ctx.texture_cube((size, size), 3, b"".join(faces))
+            self.env_texture.build_mipmaps()
+            self.env_texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        self.bubble = self.program("bubble.vert", "bubble.frag", self.features)
+        self.sky = self.program("sky.vert", "sky.frag",
+                                {k: 1 for k in self.features if k == "ENVIRONMENT"})
+        self.post = self.program("sky.vert", "post.frag", {})
+        self._empty_vao = ctx.vertex_array(self.sky, [])
+        self._post_vao = ctx.vertex_array(self.post, [])
+        self._meshes: dict = {}
+        self._wall_tex = None
+        # framebuffers: multisampled linear colour -> resolved -> 8-bit sRGB
+        self.color_tex = ctx.texture((width, height), 4, dtype="f2")
+        self.resolved = ctx.framebuffer([self.color_tex])
+        if self.samples > 1:
+            self.msaa = ctx.framebuffer([ctx.renderbuffer((width, height), 4, samples=self.samples,
+                                                          dtype="f2")])
+        else:
+            self.msaa = self.resolved
+        self.out = ctx.framebuffer([ctx.renderbuffer((width, height), 4)])
+        self._id = None
+
+    # -- GL resources -----------------------------------------------------------------
+    def program(self, vert: str, frag: str, defines: dict):
+        key = (vert, frag, tuple(sorted(defines)))
+        if key not in self._programs:
+            self._programs[key] = self.ctx.program(
+                vertex_shader=shader_source(vert, defines, include_common=False),
+                fragment_shader=shader_source(frag, defines, include_common=True))
+        return self._programs[key]
+
+    def _mesh(self, program, level: int):
+        key = (id(program), level)
+        if key not in self._meshes:
+            verts, tris = icosphere(level)
+            vbo = self.ctx.buffer(verts.tobytes())
+            ibo = self.ctx.buffer(tris.tobytes())
+            self._meshes[key] = self.ctx.vertex_array(program, [(vbo, "3f", "in_unit")], ibo)
+        return self._meshes[key]
+
+    def _upload_walls(self, planes: np.ndarray, flags: np.ndarray):
+        count = max(len(planes), 1)
+        rows = math.ceil(count / WALL_TEXTURE_WIDTH)
+        texels = np.zeros((rows * WALL_TEXTURE_WIDTH, 4), np.float32)
+        texels[:len(planes)] = planes
+        flag_texels = np.zeros(rows * WALL_TEXTURE_WIDTH, np.float32)
+        flag_texels[:len(flags)] = flags
+        size = (WALL_TEXTURE_WIDTH, rows)
+        if self._wall_tex is None or self._wall_tex[0].size != size:
+            if self._wall_tex is not None:
+                for t in self._wall_tex:
+                    t.release()
+            self._wall_tex = (self.ctx.texture(size, 4, dtype="f4"), self.ctx.texture(size, 1, dtype="f4"))
+            for t in self._wall_tex:
+                t.filter = (self.mgl.NEAREST, self.mgl.NEAREST)
+        self._wall_tex[0].write(texels.tobytes())
+        self._wall_tex[1].write(flag_texels.tobytes())
+
+    # -- frames ---------------------------------------------------------------------------
+    def _set(self, prog, name, value):
+        if name in prog:
+            prog[name].value = value
+
+    def _bind_common(self, prog, eye, vp, walls):
+        self._set(prog, "u_viewproj", tuple(vp.T.ravel()))
+        self._set(prog, "u_eye", tuple(eye))
+        self._set(prog, "u_light_dir", LIGHT_DIR)
+        if "WALLS" in self.features:
+            offsets, planes, flags = walls
+            self._upload_walls(planes, flags)
+            self._wall_tex[0].use(1)
+            self._wall_tex[1].use(2)
+            self._set(prog, "u_walls", 1)
+            self._set(prog, "u_wall_flags", 2)
+            self._set(prog, "u_walls_width", WALL_TEXTURE_WIDTH)
+        if self.env_texture is not None:
+            self.env_texture.use(0)
+            self._set(prog, "u_env", 0)
+
+    def _draw_order(self, p, r, alive, eye, vp):
+        idx = np.flatnonzero(alive)
+        dist = np.linalg.norm(p[idx] - eye, axis=1)
+        order = idx[np.argsort(-dist, kind="stable")]        # far to near (thesis: sorted by distance)
+        tan_half = 1.0 / vp[1, 1] if vp[1, 1] else 1.0
+        px = r[order] / np.maximum(np.linalg.norm(p[order] - eye, axis=1), 1e-9) / tan_half \
+            * self.height / 2
+        return order, px
+
+    def draw(self, p, r, smoky, alive, walls, camera: dict, t: float, extent: float) -> np.ndarray:
+        """One frame as (height, width, 3) uint8 sRGB.
+
+        p (n, 3), r (n,), smoky, alive (n,) bool; walls = (offsets (n+1,), planes (w, 4),
+        flags (w,)) from ``frame_walls``; camera: the scene's camera block; t: time, s.
+        """
+        ctx, mgl = self.ctx, self.mgl
+        eye, vp = view_projection(camera, t, self.width / self.height, extent)
+        self.msaa.use()
+        ctx.viewport = (0, 0, self.width, self.height)
+        ctx.disable(mgl.DEPTH_TEST)
+        ctx.disable(mgl.BLEND)
+        ctx.wireframe = False
+        if self.env_texture is not None:
+            self.env_texture.use(0)
+            self._set(self.sky, "u_env", 0)
+        self._set(self.sky, "u_inv_viewproj", tuple(np.linalg.inv(vp).T.ravel()))
+        self._empty_vao.render(mgl.TRIANGLES, vertices=3)
+
+        prog = self.bubble
+        self._bind_common(prog, eye, vp, walls)
+        ctx.enable(mgl.BLEND)
+        ctx.blend_func = mgl.ONE, mgl.ONE_MINUS_SRC_ALPHA      # premultiplied alpha
+        ctx.front_face = "ccw"
+        ctx.wireframe = self.wireframe
+        if not self.wireframe:
+            ctx.enable(mgl.CULL_FACE)
+        offsets = walls[0]
+        order, px = self._draw_order(p, r, alive, eye, vp)
+        u_center, u_radius = prog["u_center"], prog["u_radius"]
+        u_first = prog["u_wall_first"] if "u_wall_first" in prog else None
+        u_count = prog["u_wall_count"] if "u_wall_count" in prog else None
+        u_smoky = prog["u_smoky"] if "u_smoky" in prog else None
+        for b, size in zip(order, px):
+            vao = self._mesh(prog, level_for(size))
+            u_center.value = tuple(p[b])
+            u_radius.value = float(r[b])
+            if u_first is not None:
+                u_first.value = int(offsets[b])
+                u_count.value = int(offsets[b + 1] - offsets[b])
+            if u_smoky is not None:
+                u_smoky.value = bool(smoky[b])
+            if self.wireframe:
+                vao.render(mgl.TRIANGLES)
+                continue
+            if not smoky[b]:
+                ctx.cull_face = "front"            # back faces first, ...
+                vao.render(mgl.TRIANGLES)
+            ctx.cull_face = "back"                 # ... then front faces
+            vao.render(mgl.TRIANGLES)
+        ctx.disable(mgl.CULL_FACE)
+        ctx.wireframe = False
+        ctx.disable(mgl.BLEND)
+        if self.msaa is not self.resolved:
+            ctx.copy_framebuffer(self.resolved, self.msaa)
+        self.out.use()
+        self.color_tex.use(3)
+        self._set(self.post, "u_image", 3)
+        self._post_vao.render(mgl.TRIANGLES, vertices=3)
+        raw = self.out.read(components=3, alignment=1)
+        return np.frombuffer(raw, np.uint8).reshape(self.height, self.width, 3)[::-1]
+
+    def id_buffer(self, p, r, alive, walls, camera: dict, t: float, extent: float):
+        """What is drawn where: world positions (h, w, 3) float32 and bubble ids (h, w), -1 = none.
+
+        The same vertex shader and wall clipping as ``draw``, with a depth test and no
+        blending; for tests that check the drawing against the geometry.
+        """
+        ctx, mgl = self.ctx, self.mgl
+        prog = self.program("bubble.vert", "bubble.frag",
+                            {**{k: 1 for k in self.features if k == "WALLS"}, "ID_PASS": 1})
+        if self._id is None:
+            tex = ctx.texture((self.width, self.height), 4, dtype="f4")
+            self._id = (tex, ctx.framebuffer([tex], ctx.depth_renderbuffer((self.width, self.height))))
+        tex, fbo = self._id
+        eye, vp = view_projection(camera, t, self.width / self.height, extent)
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.enable(mgl.DEPTH_TEST)
+        ctx.disable(mgl.BLEND)
+        ctx.disable(mgl.CULL_FACE)
+        self._bind_common(prog, eye, vp, walls)
+        offsets = walls[0]
+        for b in np.flatnonzero(alive):
+            prog["u_center"].value = tuple(p[b])
+            prog["u_radius"].value = float(r[b])
+            prog["u_id"].value = int(b)
+            if "u_wall_first" in prog:
+                prog["u_wall_first"].value = int(offsets[b])
+                prog["u_wall_count"].value = int(offsets[b + 1] - offsets[b])
+            self._mesh(prog, 4).render(mgl.TRIANGLES)
+        ctx.disable(mgl.DEPTH_TEST)
+        data = np.frombuffer(tex.read(), np.float32).reshape(self.height, self.width, 4)[::-1]
+        return data[..., :3].copy(), data[..., 3].astype(np.int64) - 1
+
+
+def frame_walls(p, r, smoky, alive, finder):
+    """Walls of one frame for the shaders: (offsets (n+1,), planes (w, 4), flags (w,)).
+
+    ``finder`` is a ContactFinder; its pairs are the shared walls. A clear bubble draws
+    a shared film only if it has the lower index (a wall is one film, not two), or if
+    the other bubble is smoky (whose milky face is drawn by the smoky bubble itself).
+    """
+    from ..walls import per_bubble_walls
+    i, j = finder.find(p, alive)
+    offsets, planes, other = per_bubble_walls(p, r, i, j, len(p))
+    owner = np.repeat(np.arange(len(p)), np.diff(offsets))
+    flags = (smoky[owner] | smoky[other] | (owner < other)).astype(np.float32)
+    return offsets, planes.astype(np.float32), flags

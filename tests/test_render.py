@@ -1,0 +1,195 @@
+"""The renderer, through the real EGL context (llvmpipe in CI) and the real bundled ffmpeg."""
+import os
+
+import imageio_ffmpeg
+import numpy as np
+import pytest
+from PIL import Image
+
+from foamcli import build_model
+from foamcli.render.draw import Renderer, frame_walls
+from foamcli.render.environment import resolve_environment
+from foamcli.sim.contacts import ContactFinder
+from conftest import ROOT, foamsim, scene
+
+REFERENCES = os.path.join(ROOT, "tests", "references")
+# golden-image tolerance: at most 1% of pixels may differ by more than 4/255 in any channel
+PIXEL_TOLERANCE = 4
+MAX_BAD_FRACTION = 0.01
+
+SMALL = """
+simulation: {{steps: {steps}, dt: 0.01}}
+bubbles:
+  - {{position: [0, 0, 0], radius: 0.05}}
+  - {{position: [0.07, 0.01, 0], radius: 0.04, smoky: true}}
+camera: {{position: [0.1, 0.05, 0.3], target: [0.03, 0, 0]}}
+render: {{width: 64, height: 48, fps: 10, samples: 1}}
+"""
+
+
+def write_scene(tmp_path, text, name="s.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_context_is_real_egl(gl):
+    from foamcli.render.context import describe
+    info = describe(gl)
+    assert info["version"] and info["renderer"]
+    assert gl.error == "GL_NO_ERROR"
+
+
+def test_single_bubble_matches_reference(tmp_path):
+    res = foamsim("render", os.path.join(REFERENCES, "single-bubble.yaml"), "--frames", "0",
+                  "-o", tmp_path / "f_#.png")
+    assert res.returncode == 0, res.stderr
+    got = np.asarray(Image.open(tmp_path / "f_0.png").convert("RGB"), np.int16)
+    want = np.asarray(Image.open(os.path.join(REFERENCES, "single-bubble.png")).convert("RGB"), np.int16)
+    assert got.shape == want.shape
+    bad = np.any(np.abs(got - want) > PIXEL_TOLERANCE, axis=2).mean()
+    assert bad <= MAX_BAD_FRACTION, f"{bad:.2%} of pixels off by more than {PIXEL_TOLERANCE}/255 " \
+                                    "(make references regenerates them after an intended change)"
+    # and the image is a bubble, not a blank: the rim is brighter than the middle of the film
+    assert got.std() > 5
+
+
+def test_no_fragment_lies_beyond_a_wall(gl):
+    """Wall clipping (4.11-4.12), checked on the read-back world positions of every pixel."""
+    r1, r2 = 0.05, 0.04
+    p = np.array([[0.0, 0.0, 0.0], [0.06, 0.0, 0.0]])
+    radii = np.array([r1, r2])
+    smoky = np.zeros(2, bool)
+    alive = np.ones(2, bool)
+    walls = frame_walls(p, radii, smoky, alive, ContactFinder(radii, "walls"))
+    offsets, planes, _ = walls
+    assert offsets.tolist() == [0, 1, 2]
+    cam = {"position": [0.03, 0.12, 0.18], "target": [0.03, 0, 0], "up": [0, 1, 0], "fov": 50, "orbit": 0}
+    renderer = Renderer(gl, 200, 150, samples=1)
+    for b in (0, 1):
+        # draw each bubble alone (with both bubbles' walls), so that no other surface hides any
+        # of its fragments, the flat wall included
+        only = np.arange(2) == b
+        # look from the far side of the wall, where the flat face is in view
+        view = dict(cam, position=[0.2 if b == 0 else -0.15, 0.08, 0.12])
+        pos, ids = renderer.id_buffer(p, radii, only, walls, view, 0.0, 0.1)
+        assert gl.error == "GL_NO_ERROR"
+        mine = ids == b
+        assert mine.sum() > 500 and not (ids == 1 - b).any()
+        n, delta = planes[offsets[b], :3], planes[offsets[b], 3]
+        side = pos[mine] @ n - delta
+        assert side.max() <= 1e-4 * radii[b]               # nothing beyond the wall
+        assert (np.abs(side) < 1e-3 * radii[b]).sum() > 200  # and the flat wall itself is drawn
+    # without the walls, bubble 0 would reach past the wall into bubble 1
+    no_walls = (np.array([0, 0, 0]), np.zeros((0, 4), np.float32), np.zeros(0, np.float32))
+    pos0, ids0 = renderer.id_buffer(p, radii, np.array([True, False]), no_walls, cam, 0.0, 0.1)
+    n, delta = planes[0, :3], planes[0, 3]
+    assert (pos0[ids0 == 0] @ n - delta).max() > 0.1 * r1
+
+
+def test_mp4_decodes_to_expected_frames_size_fps(tmp_path):
+    sc = write_scene(tmp_path, SMALL.format(steps=50))
+    out = tmp_path / "show.mp4"
+    res = foamsim("render", sc, "-o", out)
+    assert res.returncode == 0, res.stderr
+    reader = imageio_ffmpeg.read_frames(str(out))
+    meta = next(reader)
+    frames = sum(1 for _ in reader)
+    assert frames == 6                                     # t = 0, 0.1, ..., 0.5
+    assert tuple(meta["size"]) == (64, 48)
+    assert meta["fps"] == pytest.approx(10)
+    assert meta["codec"].startswith("h264")
+    assert "yuv420p" in meta["pix_fmt"]
+    assert not [f for f in os.listdir(tmp_path) if ".part-" in f]
+
+
+def test_odd_size_mp4_is_refused_at_load(tmp_path):
+    sc = write_scene(tmp_path, SMALL.format(steps=5).replace("width: 64", "width: 65"))
+    res = foamsim("render", sc, "-o", tmp_path / "x.mp4")
+    assert res.returncode == 2
+    assert "render.width: H.264 (yuv420p) needs an even width and height (got 65x48)" in res.stderr
+    assert not os.path.exists(tmp_path / "x.mp4")
+    # a PNG sequence can take it
+    res = foamsim("render", sc, "-o", tmp_path / "f_##.png", "--frames", "0")
+    assert res.returncode == 0 and Image.open(tmp_path / "f_00.png").size == (65, 48)
+
+
+def test_gif_and_png_sequence_with_frame_range(tmp_path):
+    sc = write_scene(tmp_path, SMALL.format(steps=50))
+    res = foamsim("render", sc, "-o", tmp_path / "a.gif", "--frames", "1-3")
+    assert res.returncode == 0, res.stderr
+    with Image.open(tmp_path / "a.gif") as im:
+        assert im.n_frames == 3 and im.size == (64, 48)
+    res = foamsim("render", sc, "-o", tmp_path / "seq" / "f_####.png", "--frames", "2-4")
+    assert res.returncode == 0, res.stderr
+    assert sorted(os.listdir(tmp_path / "seq")) == ["f_0002.png", "f_0003.png", "f_0004.png"]
+    res = foamsim("render", sc, "-o", tmp_path / "x.mp4", "--frames", "4-9")
+    assert res.returncode == 2 and "frames 0-5" in res.stderr
+
+
+def test_rendering_twice_gives_identical_pngs(tmp_path):
+    sc = write_scene(tmp_path, SMALL.format(steps=30))
+    for name in ("one", "two"):
+        res = foamsim("render", sc, "-o", tmp_path / name / "f_##.png")
+        assert res.returncode == 0, res.stderr
+    names = sorted(os.listdir(tmp_path / "one"))
+    assert names == [f"f_{k:02d}.png" for k in range(4)]
+    for n in names:
+        assert (tmp_path / "one" / n).read_bytes() == (tmp_path / "two" / n).read_bytes()
+
+
+def test_render_from_saved_trajectory_matches_simulating(tmp_path):
+    sc = write_scene(tmp_path, SMALL.format(steps=30))
+    res = foamsim("simulate", sc, "-o", tmp_path / "t.npz")
+    assert res.returncode == 0, res.stderr
+    res = foamsim("render", sc, "--trajectory", tmp_path / "t.npz", "-o", tmp_path / "a" / "f_#.png")
+    assert res.returncode == 0, res.stderr
+    res = foamsim("render", sc, "-o", tmp_path / "b" / "f_#.png")
+    assert res.returncode == 0, res.stderr
+    for k in range(4):
+        assert (tmp_path / "a" / f"f_{k}.png").read_bytes() == (tmp_path / "b" / f"f_{k}.png").read_bytes()
+
+
+def test_default_show_renders_end_to_end_at_low_quality(tmp_path):
+    out = tmp_path / "show.mp4"
+    res = foamsim("render", "-q", "l", "-o", out, cwd=tmp_path)        # any folder: packaged scene
+    assert res.returncode == 0, res.stderr
+    count, secs = imageio_ffmpeg.count_frames_and_secs(str(out))
+    assert count == 68 and secs == pytest.approx(4.5, abs=0.1)         # 4.5 s at 15 fps, + frame 0
+    reader = imageio_ffmpeg.read_frames(str(out))
+    meta = next(reader)
+    assert tuple(meta["size"]) == (854, 480)
+
+
+def test_smoky_bubble_is_milky_and_visible_through_clear_ones(gl):
+    """A smoky centre behind a clear bubble still shows: the pixels there are bright."""
+    p = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.09]])
+    radii = np.array([0.04, 0.05])
+    alive = np.ones(2, bool)
+    cam = {"position": [0.0, 0.3, 0.3], "target": [0, 0, 0], "up": [0, 1, 0], "fov": 30, "orbit": 0}
+    walls = frame_walls(p, radii, np.array([True, False]), alive, ContactFinder(radii, "walls"))
+    r = Renderer(gl, 96, 96, samples=1, smoke=True)
+    smoky_img = r.draw(p, radii, np.array([True, False]), alive, walls, cam, 0.0, 0.2).astype(int)
+    clear_img = r.draw(p, radii, np.array([False, False]), alive, walls, cam, 0.0, 0.2).astype(int)
+    centre = (slice(40, 56), slice(40, 56))
+    assert smoky_img[centre].mean() > clear_img[centre].mean() + 60
+
+
+def test_shader_features_follow_the_scene(gl):
+    plain = Renderer(gl, 32, 32, samples=1)
+    assert set(plain.features) == {"WALLS"}
+    full = Renderer(gl, 32, 32, samples=1, smoke=True, environment=resolve_environment("default"))
+    assert set(full.features) == {"WALLS", "SMOKE", "ENVIRONMENT"}
+    single = Renderer(gl, 32, 32, samples=1, walls=False)
+    assert single.features == {}
+
+
+def test_png_render_never_starts_ffmpeg(tmp_path):
+    sc = write_scene(tmp_path, SMALL.format(steps=10))
+    # a broken ffmpeg path: an MP4 render must fail on it, a PNG render must not care
+    env = {"IMAGEIO_FFMPEG_EXE": str(tmp_path / "no-ffmpeg")}
+    res = foamsim("render", sc, "-o", tmp_path / "f_#.png", env=env)
+    assert res.returncode == 0, res.stderr
+    res = foamsim("render", sc, "-o", tmp_path / "x.mp4", env=env)
+    assert res.returncode == 1 and "ffmpeg" in res.stderr and "Traceback" not in res.stderr
+    assert not os.path.exists(tmp_path / "x.mp4")
