@@ -109,7 +109,7 @@ SCENE = _obj(
                     minimum=0.0, maximum=0.5),
         frame=_obj(
             "the performer's wire frame: a spring holding each outer bubble to its slot",
-            stiffness=_num("N/m; default 20 x simulation.stiffness; 0 leaves the formation "
+            stiffness=_num("N/m; default 100 x simulation.stiffness; 0 leaves the formation "
                            "free (it buckles, model.md §7)", None, minimum=0.0, nullable=True),
             release=_num("s: the frame lets go at this time (default: never)", None,
                          minimum=0.0, nullable=True),

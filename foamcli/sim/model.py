@@ -15,7 +15,7 @@ from .foam import grow_foam
 AIR_DENSITY = 1.2          # kg/m³ at room temperature
 FILM_DENSITY = 1000.0      # kg/m³, soapy water
 FILM_THICKNESS = 1.0e-6    # m, a typical soap film (interference colours: 0.1-2 µm)
-FRAME_STIFFNESS_FACTOR = 20.0   # default wire-frame spring = 20 x k_s
+FRAME_STIFFNESS_FACTOR = 100.0  # default wire-frame spring = 100 x k_s: holds slots to ~1%
 
 
 def default_mass(radius):
