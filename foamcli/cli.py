@@ -118,13 +118,17 @@ def simulate(scene, output, every):
 @click.option("--skip-existing", is_flag=True, help="PNG sequences: keep frames already written.")
 @click.option("--crf", type=click.IntRange(0, 51), help="H.264 quality (default: render.crf).")
 @click.option("--size", metavar="WxH", help="Override render.width and render.height.")
-def render(scene, output, fmt, quality, trajectory, frame_range, skip_existing, crf, size):
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True, max=1000),
+              help="Override render.fps.")
+@click.option("--wireframe/--no-wireframe", default=None, help="Override render.wireframe.")
+def render(scene, output, fmt, quality, trajectory, frame_range, skip_existing, crf, size, fps,
+           wireframe):
     """Simulate and draw a scene (default: the built-in Bubble Show) to MP4, GIF or PNGs."""
     def body():
         from .render.job import RenderJob
         job = RenderJob.from_cli(scene, output, fmt=fmt, quality=quality, trajectory=trajectory,
                                  frame_range=frame_range, skip_existing=skip_existing, crf=crf,
-                                 size=size)
+                                 size=size, fps=fps, wireframe=wireframe)
         job.run(progress=show_progress())
     _run(body)
 

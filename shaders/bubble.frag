@@ -57,8 +57,9 @@ void main() {
     f_color = vec4(v_world, float(u_id + 1));
     return;
 #elif defined(WIREFRAME)
-    f_color = u_smoky ? vec4(0.9, 0.9, 0.9, 1.0) : (on_wall ? vec4(1.0, 0.75, 0.3, 1.0)
-                                                            : vec4(0.35, 0.6, 1.0, 1.0));
+    // premultiplied: wall edges orange, sphere edges blue, smoky bubbles white
+    f_color = u_smoky ? vec4(0.8, 0.8, 0.8, 0.8) : (on_wall ? vec4(0.9, 0.6, 0.2, 0.9)
+                                                           : vec4(0.2, 0.36, 0.6, 0.6));
     return;
 #else
     vec3 n = normalize(v_normal);

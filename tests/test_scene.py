@@ -163,3 +163,11 @@ def test_bubble_order_and_default_mass():
     assert np.all(np.abs(m.p0[8:, 0] + 1) < 0.3)
     # default rule: air + film, ~0.66 g for 5 cm
     assert 6e-4 < default_mass(0.05) < 7e-4
+
+
+def test_committed_json_schema_is_current():
+    """docs/scene.schema.json (used by the scenes' yaml-language-server line) matches the code."""
+    import os
+    from conftest import ROOT
+    with open(os.path.join(ROOT, "docs", "scene.schema.json")) as fh:
+        assert json.load(fh) == json_schema(), "regenerate: foamsim schema > docs/scene.schema.json"

@@ -173,7 +173,8 @@ class Renderer:
         u_count = prog["u_wall_count"] if "u_wall_count" in prog else None
         u_smoky = prog["u_smoky"] if "u_smoky" in prog else None
         for b, size in zip(order, px):
-            vao = self._mesh(prog, level_for(size))
+            # a wireframe shows the mesh itself: keep it coarse enough to read
+            vao = self._mesh(prog, min(level_for(size), 3) if self.wireframe else level_for(size))
             u_center.value = tuple(p[b])
             u_radius.value = float(r[b])
             if u_first is not None:

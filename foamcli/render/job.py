@@ -36,18 +36,25 @@ class RenderJob:
 
     @classmethod
     def from_cli(cls, scene_path, output, fmt=None, quality=None, trajectory=None,
-                 frame_range=None, skip_existing=False, crf=None, size=None) -> "RenderJob":
+                 frame_range=None, skip_existing=False, crf=None, size=None, fps=None,
+                 wireframe=None) -> "RenderJob":
         scene = load_scene(scene_path or default_scene_path())
         ren = scene.data["render"]
+        if wireframe is not None:
+            ren["wireframe"] = wireframe
         fmt = format_of(output, fmt)
-        width, height, fps = ren["width"], ren["height"], ren["fps"]
+        width, height, fps_preset = ren["width"], ren["height"], ren["fps"]
         if quality:
-            width, height, fps = QUALITY[quality]
+            width, height, fps_preset = QUALITY[quality]
         if size:
             m = re.fullmatch(r"(\d+)x(\d+)", size)
             if not m or min(int(m.group(1)), int(m.group(2))) < 16:
                 raise SceneError(f"--size must be WxH with both >= 16 (got {size!r})", "--size")
             width, height = int(m.group(1)), int(m.group(2))
+        if fps:
+            fps = float(fps)
+        else:
+            fps = fps_preset
         check_size(fmt, width, height, scene.error)
         check_frame_limits(scene, width, height, fps)
         traj = None
