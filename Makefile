@@ -22,7 +22,8 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
 bench: $(STAMP)
-	$(BIN)/foamsim bench --markdown docs/bench.md --plots docs/bench
+	$(BIN)/python -m pip install -q -e '.[test,bench]'
+	$(BIN)/foamsim bench --markdown docs/bench.md --plots docs/bench --csv docs/bench
 
 gallery: $(STAMP)
 	$(BIN)/python tools/make_gallery.py

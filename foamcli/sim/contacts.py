@@ -74,23 +74,62 @@ class ContactFinder:
         return i[keep], j[keep]
 
     def find(self, p: np.ndarray, alive: np.ndarray):
-        """The spring pairs (i, j), i < j, under this finder's rule."""
+        """The spring pairs (i, j), i < j, under this finder's rule.
+
+        Walls rule, incrementally: a pair's decision is kept while none of its bubbles
+        (i, j and the third bubbles that could cut its wall) has moved more than
+        REUSE_DISTANCE x min radius since that bubble was last looked at, and its overlap
+        neighbourhood is unchanged. Every kept decision was made exactly, on positions
+        within twice that distance of the present ones.
+        """
         i, j = self.overlapping(p, alive)
         if self.rule == "overlap" or len(i) == 0:
             return i, j
-        key = i * len(self.r) + j
-        reuse = (self._vis_pairs is not None and np.array_equal(key, self._vis_pairs)
-                 and np.max(np.sum((p - self._vis_p) ** 2, axis=1))
-                 < (REUSE_DISTANCE * self.r.min()) ** 2)
-        if not reuse:
-            self._vis_mask = visible_walls(p, self.r, i, j)
-            self._vis_p, self._vis_pairs = p.copy(), key
+        n = len(self.r)
+        key = i * n + j
+        if self._vis_pairs is None:
+            mask = visible_walls(p, self.r, i, j)
+            self._vis_p = p.copy()
             self.visibility_evaluations += 1
-        return i[self._vis_mask], j[self._vis_mask]
+        else:
+            tau = REUSE_DISTANCE * float(self.r.min())
+            dirty = np.sum((p - self._vis_p) ** 2, axis=1) > tau * tau
+            old_key, old_mask = self._vis_pairs, self._vis_mask
+            same = np.array_equal(key, old_key)
+            if same:
+                mask, new = old_mask.copy(), np.zeros(len(key), bool)
+            else:
+                at = np.minimum(np.searchsorted(old_key, key), len(old_key) - 1)
+                found = old_key[at] == key if len(old_key) else np.zeros(len(key), bool)
+                mask = np.where(found, old_mask[at] if len(old_key) else False, True)
+                new = ~found
+                gone = np.setdiff1d(old_key, key, assume_unique=True)
+                for ends in (i[new], j[new], gone // n, gone % n):
+                    dirty[ends] = True
+            if dirty.any():
+                adj = _adjacency(i, j, n)
+                near_dirty = adj @ dirty.astype(np.int8) > 0
+                need = dirty[i] | dirty[j] | (near_dirty[i] & near_dirty[j]) | new
+                if need.any():
+                    mask[need] = visible_walls(p, self.r, i, j, subset=np.flatnonzero(need), adj=adj)
+                    self.visibility_evaluations += 1
+                self._vis_p[dirty] = p[dirty]
+        self._vis_pairs, self._vis_mask = key, mask
+        return i[mask], j[mask]
 
 
-def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+def _adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:
+    m = len(i)
+    return sp.csr_matrix((np.ones(2 * m, np.int8), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                         shape=(n, n))
+
+
+def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
+                  subset: np.ndarray | None = None, adj=None) -> np.ndarray:
     """For overlapping pairs (i, j): whether their wall is visible, (m,) bool.
+
+    ``i, j`` must be all the overlapping pairs (they define who can cut a wall);
+    ``subset`` restricts the answer to those pair indices (the result then has their length).
 
     A point x of the wall of i and j belongs to their shared face unless a third bubble
     k has a smaller power there: |x-p_k|² - r_k² < |x-p_i|² - r_i² (= that of j on the
@@ -99,8 +138,12 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray) ->
     where one sphere holds the other (no circle of contact) counts as a contact, so the
     spring can push them apart.
     """
-    m = len(i)
     n_b = len(r)
+    if adj is None:
+        adj = _adjacency(i, j, n_b)
+    if subset is not None:
+        i, j = i[subset], j[subset]
+    m = len(i)
     normal, c, rho2 = wall_planes(p, r, i, j)
     visible = np.ones(m, bool)
     held = rho2 <= 0.0
@@ -108,8 +151,6 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray) ->
     if m == 0:
         return visible
     # third bubbles overlapping both: nonzeros of A[i] * A[j]
-    adj = sp.coo_matrix((np.ones(2 * m), (np.concatenate([i, j]), np.concatenate([j, i]))),
-                        shape=(n_b, n_b)).tocsr()
     common = adj[i].multiply(adj[j]).tocoo()
     q, k = common.row, common.col
     if len(q) == 0:

@@ -8,49 +8,64 @@ interact) and no spring starts compressed far past its rest length.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .formations import rest_length
 
-_TRIES = 60          # placements tried per bubble before the cluster is searched wider
+_TRIES = 24          # candidate places per bubble and batch
+_NEIGHBOURS = 24     # nearest cluster bubbles checked for each candidate
 _MIN_GAP = 0.97      # a new bubble may sit at no less than 0.97 x rest length from any other
 
 
 def grow_foam(count: int, r_min: float, r_max: float, center, rng: np.random.Generator):
-    """Positions (count, 3) and radii (count,) of a connected cluster centred on ``center``."""
+    """Positions (count, 3) and radii (count,) of a connected cluster centred on ``center``.
+
+    Bubbles are placed in batches of slots: each slot (with its radius drawn up front)
+    gets _TRIES candidate places around random bubbles of the cluster, checked against
+    the cluster with a cKDTree and against the batch's earlier slots; a slot whose
+    tries all fail waits for the next batch.
+    """
     radii = rng.uniform(r_min, r_max, count)
     pos = np.zeros((count, 3))
-    cell = 2.0 * r_max                      # hash-grid cell: no two touching bubbles are > 1 cell apart
-    grid: dict = {}
-
-    def key(x):
-        return tuple(np.floor(x / cell).astype(int))
-
-    def near(x):
-        kx, ky, kz = key(x)
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                for dz in (-1, 0, 1):
-                    yield from grid.get((kx + dx, ky + dy, kz + dz), ())
-
-    grid.setdefault(key(pos[0]), []).append(0)
-    for i in range(1, count):
-        r = radii[i]
-        placed = False
-        while not placed:
-            anchors = rng.integers(0, i, _TRIES)
-            dirs = rng.normal(size=(_TRIES, 3))
-            dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-            for a, d in zip(anchors, dirs):
-                x = pos[a] + d * rest_length(radii[a], r)
-                ok = True
-                for j in near(x):
-                    if np.sum((pos[j] - x) ** 2) < (_MIN_GAP * rest_length(radii[j], r)) ** 2:
-                        ok = False
-                        break
-                if ok:
-                    pos[i] = x
-                    grid.setdefault(key(x), []).append(i)
-                    placed = True
-                    break
+    placed = 1
+    while placed < count:
+        tree = cKDTree(pos[:placed])
+        batch = min(count - placed, max(1, placed // 2), 2048)
+        slots = np.arange(placed, placed + batch)
+        r_new = radii[slots]
+        anchors = rng.integers(0, placed, (batch, _TRIES))
+        dirs = rng.normal(size=(batch, _TRIES, 3))
+        dirs /= np.linalg.norm(dirs, axis=2, keepdims=True)
+        cand = pos[anchors] + dirs * rest_length(radii[anchors], r_new[:, None])[..., None]
+        flat = cand.reshape(-1, 3)
+        r_flat = np.repeat(r_new, _TRIES)
+        k = min(_NEIGHBOURS, placed)
+        dist, idx = tree.query(flat, k=k, distance_upper_bound=r_max + r_flat.max())
+        dist, idx = dist.reshape(len(flat), k), idx.reshape(len(flat), k)
+        valid = idx < placed
+        r_near = np.where(valid, radii[np.minimum(idx, placed - 1)], 0.0)
+        too_close = valid & (dist < _MIN_GAP * rest_length(r_near, r_flat[:, None]))
+        ok = ~too_close.any(axis=1).reshape(batch, _TRIES)
+        # the first good try of each slot, then keep slots that do not clash with earlier ones
+        first = np.argmax(ok, axis=1)
+        has = ok[np.arange(batch), first]
+        choice = cand[np.arange(batch), first]
+        accepted = []
+        for s_ in np.flatnonzero(has):
+            x, r = choice[s_], r_new[s_]
+            if accepted:
+                prev = np.array(accepted)
+                d = np.linalg.norm(choice[prev] - x, axis=1)
+                if np.any(d < _MIN_GAP * rest_length(r_new[prev], r)):
+                    continue
+            accepted.append(s_)
+        if not accepted:
+            continue
+        acc = np.array(accepted)
+        # accepted slots take the next places in order; their radii come along
+        order = np.concatenate([acc, np.setdiff1d(np.arange(batch), acc)])
+        radii[slots] = r_new[order]
+        pos[placed:placed + len(acc)] = choice[acc]
+        placed += len(acc)
     pos -= pos.mean(axis=0)
     return pos + np.asarray(center, dtype=float), radii

@@ -1,0 +1,132 @@
+"""Timing in the thesis's form (model.md §6): bubbles x drawing on / off -> frames per second.
+
+For each size: steps/s of the simulation alone (a settled random foam, the default
+contact rule and solver), frames/s of the drawing alone (1280x720, everything on), and
+frames/s of both, as the thesis's on/off columns; beside them the thesis's own figures
+and, up to the size that fits, a faithful re-implementation of the thesis's method
+(dense matrices, dense Cholesky, all-pairs contacts) run on this machine.
+"""
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from ..scene.loader import load_scene_text
+from ..sim.integrators import FoamSolver
+from ..sim.model import State, build_model, initial_state
+from .thesis_method import thesis_step
+
+# model.md §6: Intel i7-3537U + AMD Radeon HD 8670M; frames/s with drawing on / off
+THESIS_HARDWARE = "Intel Core i7-3537U 2.0 GHz, AMD Radeon HD 8670M (2014)"
+THESIS_FPS = {  # bubbles: (dense Cholesky on, off, CG on GPU on, off)
+    1: (238, None, 227, None), 5: (115, None, 70, None), 10: (70, None, 70, None),
+    15: (65, 150, 68, 145), 30: (42, 48, 56, 70), 50: (12, 13, 23, 28), 60: (8, 8, 18, 22),
+    100: (2, 2, 8, 9), 120: (2, 2, 6, 7), 150: (1, 1, 4, 4), 180: (None, None, 1, 1),
+}
+FULL_SIZES = [1, 5, 10, 15, 30, 50, 60, 100, 120, 150, 180, 1000, 10_000, 100_000]
+QUICK_SIZES = [1, 5, 10, 30, 120]
+DRAW_LIMIT = 1000            # drawing is timed up to this many bubbles
+THESIS_METHOD_LIMIT = 600    # dense 3n x 3n Cholesky up to this size (n = 600: 1800² doubles)
+SETTLE_STEPS = 120
+CACHE = os.path.join(os.path.expanduser("~"), ".cache", "foamsim", "bench")
+
+FOAM_SCENE = """
+name: bench foam {n}
+simulation: {{gravity: false, stiffness: 50, damping: {{viscous: 0.5, laplacian: 0.5}}}}
+foam: [{{count: {n}, radius: [0.04, 0.06], seed: 11}}]
+camera: {{position: [{cam}, {camy}, {cam}], target: [0, 0, 0], fov: 40}}
+"""
+
+
+def bench_model(n: int):
+    extent = 0.05 * max(n, 1) ** (1 / 3)
+    sc = load_scene_text(FOAM_SCENE.format(n=n, cam=2.2 * extent + 0.1, camy=1.2 * extent + 0.05))
+    return sc, build_model(sc)
+
+
+def settled_state(model, n: int, steps: int, use_cache: bool) -> State:
+    """A foam of n bubbles after ``steps`` steps (cached on disk: settling is not timed)."""
+    path = os.path.join(CACHE, f"settled-{n}-{steps}.npz")
+    if use_cache and os.path.exists(path):
+        z = np.load(path)
+        if z["p"].shape == model.p0.shape:
+            return State(z["p"], z["v"], np.ones(n, bool), float(z["t"]), int(z["step"]))
+    state = initial_state(model)
+    solver = FoamSolver(model)
+    for _ in range(steps):
+        state = solver.step(state)
+    if use_cache:
+        os.makedirs(CACHE, exist_ok=True)
+        np.savez(path, p=state.p, v=state.v, t=state.t, step=state.step)
+    return state
+
+
+def _rate(fn, min_time: float, max_reps: int) -> float:
+    """Calls per second: best of repeated calls until ``min_time`` has passed."""
+    fn()                                   # warm-up (caches, shader compile)
+    best, total, reps = np.inf, 0.0, 0
+    while reps < max_reps and (total < min_time or reps < 2):
+        t = time.perf_counter()
+        fn()
+        dt = time.perf_counter() - t
+        best, total, reps = min(best, dt), total + dt, reps + 1
+    return 1.0 / best
+
+
+def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
+    sizes = QUICK_SIZES if quick else FULL_SIZES
+    min_time = 0.3 if quick else 2.0
+    renderer = None
+    rows = []
+    for n in sizes:
+        if echo:
+            echo(f"  timing {n} bubbles ...")
+        sc, model = bench_model(n)
+        settle = 20 if quick else (SETTLE_STEPS if n <= 10_000 else 40)
+        state = settled_state(model, n, settle if n > 1 else 0, use_cache=not quick)
+        solver = FoamSolver(model)
+        box = {"s": state}
+
+        def sim():
+            box["s"] = solver.step(box["s"])
+        steps_per_s = _rate(sim, min_time, 50 if n < 10_000 else 10)
+        row = {"bubbles": n, "sim_steps_per_s": steps_per_s,
+               "cg_iterations": solver.last.cg_iterations, "contacts": solver.last.contacts}
+        if n <= THESIS_METHOD_LIMIT:
+            tbox = {"s": state}
+
+            def dense():
+                tbox["s"] = thesis_step(model, tbox["s"])
+            row["thesis_method_steps_per_s"] = _rate(dense, min_time, 20)
+            row["speedup_vs_thesis_method"] = steps_per_s / row["thesis_method_steps_per_s"]
+        if ctx is not None and n <= DRAW_LIMIT:
+            from ..render.draw import Renderer, frame_walls
+            from ..render.environment import resolve_environment
+            from ..sim.contacts import ContactFinder
+            if renderer is None:
+                renderer = Renderer(ctx, 1280, 720, samples=4, smoke=True,
+                                    environment=resolve_environment("default"))
+            cam = sc.data["camera"]
+            finder = ContactFinder(model.radii, "walls")
+            smoky = np.zeros(n, bool)
+            smoky[::10] = True                       # everything on: some smoky bubbles too
+            extent = float(np.max(np.linalg.norm(box["s"].p, axis=1) + model.radii))
+
+            def draw_only():
+                s = box["s"]
+                walls = frame_walls(s.p, model.radii, smoky, s.alive, finder)
+                renderer.draw(s.p, model.radii, smoky, s.alive, walls, cam, 0.0, extent)
+
+            def both():
+                sim()
+                draw_only()
+            row["draw_fps"] = _rate(draw_only, min_time, 30)
+            row["sim_and_draw_fps"] = _rate(both, min_time, 30)
+        if n in THESIS_FPS:
+            ref = THESIS_FPS[n]
+            row.update(thesis_cholesky_on=ref[0], thesis_cholesky_off=ref[1],
+                       thesis_gpu_cg_on=ref[2], thesis_gpu_cg_off=ref[3])
+        rows.append(row)
+    return rows

@@ -1,0 +1,60 @@
+"""foamsim bench --quick --json: structure and sanity (speed figures are reported, not asserted)."""
+import json
+
+import pytest
+
+from conftest import foamsim
+
+
+@pytest.fixture(scope="module")
+def report():
+    res = foamsim("bench", "--quick", "--json", timeout=1200)
+    assert res.returncode == 0, res.stderr
+    return json.loads(res.stdout)
+
+
+def test_report_has_the_four_sections(report):
+    assert {"machine", "timing", "accuracy", "stability"} <= set(report)
+    m = report["machine"]
+    assert m["cores"] >= 1 and m["cpu"]
+    assert m["gl"]["renderer"] and m["gl"]["version"]
+    assert m["packages"]["numpy"] != "missing"
+
+
+def test_timing_rows_are_complete(report):
+    rows = report["timing"]["rows"]
+    assert [r["bubbles"] for r in rows] == [1, 5, 10, 30, 120]
+    for r in rows:
+        assert r["sim_steps_per_s"] > 0 and r["draw_fps"] > 0 and r["sim_and_draw_fps"] > 0
+        assert r["thesis_method_steps_per_s"] > 0
+    assert rows[-1]["thesis_gpu_cg_on"] == 6          # the thesis's own figure for 120 bubbles
+
+
+def test_backward_euler_converges_with_order_one(report):
+    sc = report["accuracy"]["scenes"]["stiff-two"]
+    assert sc["reference_contacts_fixed"]
+    be = sorted((r for r in sc["runs"] if r["config"] == "backward-euler"), key=lambda r: -r["dt"])
+    errors = [r["error"] for r in be]
+    assert len(errors) >= 3 and all(a > b for a, b in zip(errors, errors[1:]))   # falls as dt shrinks
+    assert 0.8 < sc["backward_euler_order"] < 1.2
+
+
+def test_thesis_right_hand_side_does_not_converge_to_the_model(report):
+    """Damping counted twice: its error stops falling; the corrected form keeps converging."""
+    runs = report["accuracy"]["scenes"]["stiff-two"]["runs"]
+    h = min(r["dt"] for r in runs)
+    err = {r["config"]: r["error"] for r in runs if r["dt"] == h and r["config"] in ("thesis", "backward-euler")}
+    assert err["thesis"] > 3 * err["backward-euler"]
+
+
+def test_explicit_method_fails_where_the_grid_says(report):
+    rows = report["stability"]["sweeps"]["stiffness k_s h²/m"]
+    by = {r["value"]: r["cells"] for r in rows}
+    # symplectic Euler is stable for h·omega < 2, i.e. small k_s h²/m, and not far beyond
+    assert by[0.01]["symplectic"] == "survived"
+    assert all(by[s]["symplectic"] in ("NaN", "energy grew") for s in by if s >= 100)
+    assert all(cells["BE clamped"] == "survived" for cells in by.values())
+    outcomes = set(report["stability"]["outcomes"])
+    for sweep in report["stability"]["sweeps"].values():
+        for row in sweep:
+            assert set(row["cells"].values()) <= outcomes
