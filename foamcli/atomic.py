@@ -24,13 +24,18 @@ def atomic_path(path: str | os.PathLike):
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
-        raise FoamError(f"{path}: output folder {folder} does not exist")
+        raise FoamError(f"foamsim: cannot write {path}: folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
-        raise FoamError(f"{path}: output folder {folder} is not writable")
+        raise FoamError(f"foamsim: cannot write {path}: folder {folder} is not writable")
     tmp = temp_name(path)
     try:
         yield tmp
         os.replace(tmp, path)
+    except OSError as exc:             # full disk, read-only or vanished folder, ...
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise FoamError(f"foamsim: cannot write {path}: {exc.strerror or exc}; "
+                        "nothing was left under that name") from None
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)

@@ -61,6 +61,18 @@ def ffmpeg_exe() -> str:
     return exe
 
 
+def count_video_frames(path: str) -> int:
+    """Frames in a video file by demuxing it (no decoding); 0 if ffmpeg cannot read it."""
+    import subprocess
+    try:
+        res = subprocess.run([ffmpeg_exe(), "-nostdin", "-i", path, "-map", "0:v:0", "-c", "copy",
+                              "-f", "null", "-"], capture_output=True, text=True, timeout=600)
+    except (OSError, subprocess.TimeoutExpired):
+        return 0
+    counts = re.findall(r"frame=\s*(\d+)", res.stderr)
+    return int(counts[-1]) if res.returncode == 0 and counts else 0
+
+
 class Mp4Writer:
     """H.264, yuv420p, CRF quality; frames are streamed into ffmpeg."""
 
@@ -98,6 +110,13 @@ class Mp4Writer:
         if self.frames == 0:
             self._abort()
             raise FoamError(f"foamsim: {self.path}: no frames to write")
+        # ffmpeg's exit status does not come back through the pipe: read the file back, so a
+        # truncated video (full disk, killed encoder) is never renamed into place
+        found = count_video_frames(self.tmp)
+        if found != self.frames:
+            self._abort()
+            raise EncoderError(f"foamsim: cannot write {self.path}: ffmpeg wrote {found} of "
+                               f"{self.frames} frames (disk full?); nothing was left under that name")
         self._ctx.__exit__(None, None, None)
 
     def _abort(self):
@@ -118,7 +137,7 @@ class GifWriter:
         self._frames = []
         folder = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(folder):
-            raise FoamError(f"{path}: output folder {folder} does not exist")
+            raise FoamError(f"foamsim: cannot write {path}: folder {folder} does not exist")
 
     def write(self, frame: np.ndarray) -> None:
         from PIL import Image

@@ -48,4 +48,5 @@ class SimulationError(FoamError):
         names = ", ".join(str(b) for b in self.bubbles[:8])
         more = f" (and {len(self.bubbles) - 8} more)" if len(self.bubbles) > 8 else ""
         who = f"; bubbles {names}{more}" if self.bubbles else ""
-        super().__init__(f"step {step} (t = {time:.6g} s): {message}{who}")
+        super().__init__(f"foamsim: simulation failed at step {step} (t = {time:.6g} s): "
+                         f"{message}{who}")

@@ -38,7 +38,7 @@ class RenderJob:
     def from_cli(cls, scene_path, output, fmt=None, quality=None, trajectory=None,
                  frame_range=None, skip_existing=False, crf=None, size=None, fps=None,
                  wireframe=None) -> "RenderJob":
-        scene = load_scene(scene_path or default_scene_path())
+        scene = load_scene(scene_path or default_scene_path(), render_limits=False)
         ren = scene.data["render"]
         if wireframe is not None:
             ren["wireframe"] = wireframe

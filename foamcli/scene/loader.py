@@ -46,8 +46,12 @@ class Scene:
         return self.data[key]
 
 
-def load_scene(path: str | os.PathLike) -> Scene:
-    """Load and validate a scene file; raises SceneError (exit code 2) on any problem."""
+def load_scene(path: str | os.PathLike, render_limits: bool = True) -> Scene:
+    """Load and validate a scene file; raises SceneError (exit code 2) on any problem.
+
+    ``render_limits``: also check the pixel and frame limits at the scene's own size and
+    rate (a render that overrides them checks its own).
+    """
     path = os.fspath(path)
     limit = limits.get("scene_bytes")
     try:
@@ -58,10 +62,10 @@ def load_scene(path: str | os.PathLike) -> Scene:
             raw = fh.read(limit.value + 1)
     except OSError as exc:
         raise SceneError(f"cannot read scene: {exc.strerror or exc}", path) from None
-    return load_scene_text(raw, path)
+    return load_scene_text(raw, path, render_limits)
 
 
-def load_scene_text(raw: bytes | str, path: str = "<scene>") -> Scene:
+def load_scene_text(raw: bytes | str, path: str = "<scene>", render_limits: bool = True) -> Scene:
     """Validate scene text (bytes are decoded as UTF-8)."""
     limit = limits.get("scene_bytes")
     if len(raw) > limit.value:
@@ -101,6 +105,9 @@ def load_scene_text(raw: bytes | str, path: str = "<scene>") -> Scene:
     data = checker.check(SCENE, documents[0], "")
     scene = Scene(data, path, checker.marks)
     _check_across(scene)
+    if render_limits:
+        ren = data["render"]
+        check_frame_limits(scene, ren["width"], ren["height"], ren["fps"])
     return scene
 
 
@@ -275,11 +282,10 @@ def _check_across(scene: Scene) -> None:
     if count > lim.value:
         key = "foam" if d["foam"] else "bubbles"
         raise _limit(scene, key, f"the scene has {count:,} bubbles; {lim.hint()}")
-    sim, ren = d["simulation"], d["render"]
+    sim = d["simulation"]
     lim = limits.get("steps")
     if sim["steps"] > lim.value:
         raise _limit(scene, "simulation.steps", f"{sim['steps']:,} steps; {lim.hint()}")
-    check_frame_limits(scene, ren["width"], ren["height"], ren["fps"])
 
 
 def check_frame_limits(scene: Scene, width: int, height: int, fps: float) -> None:
@@ -360,3 +366,10 @@ def _show(node) -> str:
 
 def _looks_numeric(text: str) -> bool:
     return bool(_INT.match(text) or _FLOAT.match(text)) or text.lower() in _SPECIAL_FLOATS
+
+
+def _expected(spec: Field) -> str:
+    return {"number": "a number", "integer": "a whole number", "boolean": "true or false",
+            "string": "text", "enum": "one of " + ", ".join(spec.choices),
+            "vec3": "a list of 3 numbers", "range": "[min, max]",
+            "gravity": "a vector or false", "list": "a list", "object": "a mapping"}[spec.kind]

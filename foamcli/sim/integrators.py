@@ -151,7 +151,10 @@ class FoamSolver:
                                   state.step, state.t, np.flatnonzero(bad).tolist())
         jump = np.linalg.norm(p_new - state.p, axis=1) > RUNAWAY * self.model.radii
         if jump.any():
-            raise SimulationError(f"the simulation diverged: bubbles moved more than {RUNAWAY:g} "
-                                  "radii in one step; try a smaller dt or jacobian: clamped",
+            prm = self.model.params
+            hint = ("integrator: backward-euler (explicit Euler is unstable this stiff)"
+                    if prm.integrator == "symplectic-euler" else "jacobian: clamped")
+            raise SimulationError(f"it diverged: bubbles moved more than {RUNAWAY:g} radii in one "
+                                  f"step; try a smaller dt or {hint}",
                                   state.step, state.t, np.flatnonzero(jump).tolist())
 
