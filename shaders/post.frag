@@ -1,12 +1,21 @@
-// Linear HDR colour to 8-bit sRGB, with a soft shoulder so highlights do not clip hard.
+// The bubbles were drawn premultiplied over transparent black; put the environment behind
+// them here (one full-screen pass, not two), then linear HDR to 8-bit sRGB with a soft
+// shoulder so highlights do not clip hard.
 uniform sampler2D u_image;
+uniform mat4 u_inv_viewproj;
 in vec2 v_ndc;
 out vec4 f_color;
+
 vec3 linear_to_srgb(vec3 c) {
     return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
 }
+
 void main() {
-    vec3 c = texelFetch(u_image, ivec2(gl_FragCoord.xy), 0).rgb;
+    vec4 a = u_inv_viewproj * vec4(v_ndc, -1.0, 1.0);
+    vec4 b = u_inv_viewproj * vec4(v_ndc, 1.0, 1.0);
+    vec3 d = normalize(b.xyz / b.w - a.xyz / a.w);
+    vec4 bubbles = texelFetch(u_image, ivec2(gl_FragCoord.xy), 0);
+    vec3 c = bubbles.rgb + (1.0 - bubbles.a) * environment(d, 0.0);
     c = c / (1.0 + c / 8.0);
     f_color = vec4(linear_to_srgb(clamp(c, 0.0, 1.0)), 1.0);
 }

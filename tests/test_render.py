@@ -54,7 +54,8 @@ def test_single_bubble_matches_reference(tmp_path):
     assert got.std() > 5
 
 
-def test_no_fragment_lies_beyond_a_wall(gl):
+@pytest.mark.parametrize("surfaces", ["exact", "mesh"])
+def test_no_fragment_lies_beyond_a_wall(gl, surfaces):
     """Wall clipping (4.11-4.12), checked on the read-back world positions of every pixel."""
     r1, r2 = 0.05, 0.04
     p = np.array([[0.0, 0.0, 0.0], [0.06, 0.0, 0.0]])
@@ -65,7 +66,7 @@ def test_no_fragment_lies_beyond_a_wall(gl):
     offsets, planes, _ = walls
     assert offsets.tolist() == [0, 1, 2]
     cam = {"position": [0.03, 0.12, 0.18], "target": [0.03, 0, 0], "up": [0, 1, 0], "fov": 50, "orbit": 0}
-    renderer = Renderer(gl, 200, 150, samples=1)
+    renderer = Renderer(gl, 200, 150, samples=1, surfaces=surfaces)
     for b in (0, 1):
         # draw each bubble alone (with both bubbles' walls), so that no other surface hides any
         # of its fragments, the flat wall included
@@ -173,6 +174,23 @@ def test_smoky_bubble_is_milky_and_visible_through_clear_ones(gl):
     clear_img = r.draw(p, radii, np.array([False, False]), alive, walls, cam, 0.0, 0.2).astype(int)
     centre = (slice(40, 56), slice(40, 56))
     assert smoky_img[centre].mean() > clear_img[centre].mean() + 60
+
+
+def test_exact_and_mesh_surfaces_draw_the_same_bubbles(gl):
+    """The ray-cast cells and the thesis's flattened meshes agree, up to tessellation."""
+    p = np.array([[0.0, 0.0, 0.0], [0.06, 0.01, 0.0], [0.02, 0.06, 0.01]])
+    radii = np.array([0.05, 0.04, 0.045])
+    alive = np.ones(3, bool)
+    cam = {"position": [0.05, 0.1, 0.25], "target": [0.03, 0.02, 0], "up": [0, 1, 0], "fov": 45, "orbit": 0}
+    walls = frame_walls(p, radii, np.zeros(3, bool), alive, ContactFinder(radii, "walls"))
+    ids = {}
+    for surfaces in ("exact", "mesh"):
+        _, ids[surfaces] = Renderer(gl, 160, 120, samples=1, surfaces=surfaces).id_buffer(
+            p, radii, alive, walls, cam, 0.0, 0.1)
+    drawn = (ids["exact"] >= 0) | (ids["mesh"] >= 0)
+    assert drawn.sum() > 3000
+    # they differ only along outlines: the mesh is inscribed, the exact fringe is anti-aliased
+    assert (ids["exact"] == ids["mesh"])[drawn].mean() > 0.95
 
 
 def test_shader_features_follow_the_scene(gl):

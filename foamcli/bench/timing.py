@@ -27,7 +27,7 @@ THESIS_FPS = {  # bubbles: (dense Cholesky on, off, CG on GPU on, off)
 }
 FULL_SIZES = [1, 5, 10, 15, 30, 50, 60, 100, 120, 150, 180, 1000, 10_000, 100_000]
 QUICK_SIZES = [1, 5, 10, 30, 120]
-DRAW_LIMIT = 1000            # drawing is timed up to this many bubbles
+DRAW_LIMIT = 1000            # drawing is timed up to this many bubbles (default: exact surfaces)
 THESIS_METHOD_LIMIT = 600    # dense 3n x 3n Cholesky up to this size (n = 600: 1800² doubles)
 SETTLE_STEPS = 120
 CACHE = os.path.join(os.path.expanduser("~"), ".cache", "foamsim", "bench")

@@ -1,9 +1,12 @@
 """Draw bubbles into an off-screen framebuffer (model.md §5, after Sunkel, Kautz & Seidel 2004).
 
 The renderer takes plain arrays and assumes a moderngl context; it never makes one.
-Shaders are compiled with only the features the scene uses (#defines WALLS, SMOKE,
-ENVIRONMENT, WIREFRAME). Colours are linear in a half-float buffer, multisampled,
-resolved, and turned into sRGB by a last pass.
+Two ways to draw a bubble (``surfaces``): ``exact`` (default) ray-casts the cell,
+sphere ∩ wall half-spaces, on a camera-facing quad, anti-aliased analytically; ``mesh``
+is the thesis's way, an icosphere whose vertices the vertex shader moves onto the
+walls (4.11-4.12), multisampled. Shaders are compiled with only the features the scene
+uses (#defines WALLS, SMOKE, ENVIRONMENT, WIREFRAME). Colours are linear in a half-float
+buffer; a last pass puts the environment behind and turns them into sRGB.
 """
 from __future__ import annotations
 
@@ -37,12 +40,17 @@ class Renderer:
 
     def __init__(self, ctx, width: int, height: int, *, samples: int = 4,
                  environment: str | None = None, smoke: bool = False, walls: bool = True,
-                 wireframe: bool = False):
+                 wireframe: bool = False, surfaces: str = "exact"):
         import moderngl
         self.mgl = moderngl
         self.ctx, self.width, self.height = ctx, width, height
-        self.samples = max(1, min(samples, ctx.max_samples or 1))
         self.wireframe = wireframe
+        # exact: ray-cast cells, anti-aliased analytically, so no multisampling is needed;
+        # mesh: the thesis's flattened icospheres, anti-aliased by multisampling
+        self.surfaces = "mesh" if wireframe else surfaces
+        if self.surfaces not in ("exact", "mesh"):
+            raise ValueError(f"unknown surfaces {surfaces!r}")
+        self.samples = 1 if self.surfaces == "exact" else max(1, min(samples, ctx.max_samples or 1))
         self.features = {k: 1 for k, on in (("WALLS", walls), ("SMOKE", smoke),
                                               ("ENVIRONMENT", environment is not None),
                                               ("WIREFRAME", wireframe)) if on}
@@ -54,11 +62,11 @@ class Renderer:
             self.env_texture = ctx.texture_cube((size, size), 3, b"".join(faces))
             self.env_texture.build_mipmaps()
             self.env_texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-        self.bubble = self.program("bubble.vert", "bubble.frag", self.features)
-        self.sky = self.program("sky.vert", "sky.frag",
-                                {k: 1 for k in self.features if k == "ENVIRONMENT"})
-        self.post = self.program("sky.vert", "post.frag", {})
-        self._empty_vao = ctx.vertex_array(self.sky, [])
+        self.bubble = (self.program("bubble.vert", "bubble.frag", self.features)
+                       if self.surfaces == "mesh" else self.program("cell.vert", "cell.frag", self.features))
+        self._cells = None
+        self.post = self.program("sky.vert", "post.frag",
+                                 {k: 1 for k in self.features if k == "ENVIRONMENT"})
         self._post_vao = ctx.vertex_array(self.post, [])
         self._meshes: dict = {}
         self._wall_tex = None
@@ -152,11 +160,7 @@ class Renderer:
         ctx.disable(mgl.DEPTH_TEST)
         ctx.disable(mgl.BLEND)
         ctx.wireframe = False
-        if self.env_texture is not None:
-            self.env_texture.use(0)
-            self._set(self.sky, "u_env", 0)
-        self._set(self.sky, "u_inv_viewproj", tuple(np.linalg.inv(vp).T.ravel()))
-        self._empty_vao.render(mgl.TRIANGLES, vertices=3)
+        self.msaa.clear(0.0, 0.0, 0.0, 0.0)      # the environment goes behind in the last pass
 
         prog = self.bubble
         self._bind_common(prog, eye, vp, walls)
@@ -168,7 +172,13 @@ class Renderer:
             ctx.enable(mgl.CULL_FACE)
         offsets = walls[0]
         order, px = self._draw_order(p, r, alive, eye, vp)
-        u_center, u_radius = prog["u_center"], prog["u_radius"]
+        if self.surfaces == "exact":
+            ctx.disable(mgl.CULL_FACE)
+            self._set(prog, "u_pixel_angle", 2.0 / vp[1, 1] / self.height)
+            self._draw_cells(prog, order, p, r, smoky, offsets, up=camera["up"])
+            order = []
+        u_center = prog["u_center"] if "u_center" in prog else None
+        u_radius = prog["u_radius"] if "u_radius" in prog else None
         u_first = prog["u_wall_first"] if "u_wall_first" in prog else None
         u_count = prog["u_wall_count"] if "u_wall_count" in prog else None
         u_smoky = prog["u_smoky"] if "u_smoky" in prog else None
@@ -198,9 +208,47 @@ class Renderer:
         self.out.use()
         self.color_tex.use(3)
         self._set(self.post, "u_image", 3)
+        self._set(self.post, "u_inv_viewproj", tuple(np.linalg.inv(vp).T.ravel()))
+        if self.env_texture is not None:
+            self.env_texture.use(0)
+            self._set(self.post, "u_env", 0)
         self._post_vao.render(mgl.TRIANGLES, vertices=3)
         raw = self.out.read(components=3, alignment=1)
         return np.frombuffer(raw, np.uint8).reshape(self.height, self.width, 3)[::-1]
+
+    def _cell_vao(self, prog):
+        if self._cells is None or self._cells[0] is not prog:
+            corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], np.float32)
+            faces = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
+            vbo = self.ctx.buffer(corners.tobytes())
+            ibo = self.ctx.buffer(faces.tobytes())
+            inst = self.ctx.buffer(reserve=1024 * 9 * 4, dynamic=True)
+            vao = self.ctx.vertex_array(prog, [(vbo, "2f", "in_corner"),
+                                               (inst, "3f 1f 4f 1f/i", "in_center", "in_radius",
+                                                "in_info", "in_id")], ibo, skip_errors=True)
+            self._cells = (prog, vao, inst)
+        return self._cells
+
+    def _draw_cells(self, prog, order, p, r, smoky, offsets, up=(0.0, 1.0, 0.0)):
+        """All bubbles in one instanced draw, far to near; each fragment composites the back
+        and the front of its bubble's film."""
+        if not len(order):
+            return
+        self._set(prog, "u_up", tuple(float(c) for c in up))
+        _, vao, inst = self._cell_vao(prog)
+        idx = np.asarray(order)
+        data = np.zeros((len(idx), 9), np.float32)
+        data[:, :3] = p[idx]
+        data[:, 3] = r[idx]
+        data[:, 4] = offsets[idx]
+        data[:, 5] = offsets[idx + 1] - offsets[idx]
+        data[:, 6] = smoky[idx]
+        data[:, 8] = idx
+        raw = data.tobytes()
+        if inst.size < len(raw):
+            inst.orphan(len(raw))
+        inst.write(raw)
+        vao.render(self.mgl.TRIANGLES, instances=len(idx))
 
     def id_buffer(self, p, r, alive, walls, camera: dict, t: float, extent: float):
         """What is drawn where: world positions (h, w, 3) float32 and bubble ids (h, w), -1 = none.
@@ -209,8 +257,8 @@ class Renderer:
         blending; for tests that check the drawing against the geometry.
         """
         ctx, mgl = self.ctx, self.mgl
-        prog = self.program("bubble.vert", "bubble.frag",
-                            {**{k: 1 for k in self.features if k == "WALLS"}, "ID_PASS": 1})
+        names = ("bubble.vert", "bubble.frag") if self.surfaces == "mesh" else ("cell.vert", "cell.frag")
+        prog = self.program(*names, {**{k: 1 for k in self.features if k == "WALLS"}, "ID_PASS": 1})
         if self._id is None:
             tex = ctx.texture((self.width, self.height), 4, dtype="f4")
             self._id = (tex, ctx.framebuffer([tex], ctx.depth_renderbuffer((self.width, self.height))))
@@ -223,7 +271,11 @@ class Renderer:
         ctx.disable(mgl.CULL_FACE)
         self._bind_common(prog, eye, vp, walls)
         offsets = walls[0]
-        for b in np.flatnonzero(alive):
+        if self.surfaces == "exact":
+            self._set(prog, "u_pixel_angle", 2.0 / vp[1, 1] / self.height)
+            self._draw_cells(prog, np.flatnonzero(alive), p, r, np.zeros(len(r), bool), offsets,
+                             up=camera["up"])
+        for b in (np.flatnonzero(alive) if self.surfaces == "mesh" else []):
             prog["u_center"].value = tuple(p[b])
             prog["u_radius"].value = float(r[b])
             prog["u_id"].value = int(b)

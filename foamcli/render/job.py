@@ -115,7 +115,8 @@ class RenderJob:
                     env = resolve_environment(ren["environment"], self.scene.path)
                     renderer = Renderer(ctx, self.width, self.height, samples=ren["samples"],
                                         environment=env, smoke=bool(smoky.any()),
-                                        walls=len(radii) > 1, wireframe=ren["wireframe"])
+                                        walls=len(radii) > 1, wireframe=ren["wireframe"],
+                                        surfaces=ren["surfaces"])
                     finder = ContactFinder(radii, "walls")
                     extent = _extent(p, radii, cam["target"])
                     bar = Progress(f"rendering {os.path.basename(self.output)}", len(todo),

@@ -141,8 +141,13 @@ SCENE = _obj(
                  maximum=1000.0),
         environment=Field("string", "cube map: a name in cubemaps/, a folder of six faces "
                           "(px nx py ny pz nz), or none", "default"),
-        wireframe=Field("boolean", "draw the bubbles' meshes as lines (thesis figure 7.5)", False),
-        samples=Field("integer", "multisample anti-aliasing samples (1 = off)", 4,
+        surfaces=Field("enum", "exact: each bubble's cell (sphere cut by its walls) ray-cast per "
+                       "pixel; mesh: the thesis's icospheres with vertices moved onto the walls "
+                       "in the vertex shader (4.11-4.12)", "exact", choices=("exact", "mesh")),
+        wireframe=Field("boolean", "draw the bubbles' meshes as lines (thesis figure 7.5; "
+                        "implies surfaces: mesh)", False),
+        samples=Field("integer", "multisample anti-aliasing samples for surfaces: mesh (exact "
+                      "surfaces are anti-aliased analytically)", 4,
                       minimum=1, maximum=16),
         crf=Field("integer", "H.264 quality for .mp4 (0 best .. 51 worst)", 20,
                   minimum=0, maximum=51),
