@@ -133,3 +133,17 @@ def test_grown_foam_is_connected_without_deep_overlaps():
     assert np.all(np.linalg.norm(p[j] - p[i], axis=1) >= 0.96 * rest_length(r[i], r[j]))
     np.testing.assert_allclose(p.mean(axis=0), [1, 2, 3], atol=1e-12)
     assert np.all((r >= 0.02) & (r <= 0.05))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_power_triangulation_and_overlap_graph_give_the_same_walls(seed):
+    """The fast path (third bubbles from the regular triangulation) is exact, not a heuristic."""
+    rng = np.random.default_rng(seed)
+    n = 300
+    p = rng.uniform(-0.25, 0.25, (n, 3))
+    r = rng.uniform(0.03, 0.07, n)
+    i, j = brute_force_overlaps(p, r)
+    by_overlap = visible_walls(p, r, i, j, third="overlap")
+    by_power = visible_walls(p, r, i, j, third="power")
+    assert 0 < by_overlap.sum() < len(i)
+    np.testing.assert_array_equal(by_power, by_overlap)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.spatial import cKDTree
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from ..walls import plane_basis, wall_planes
 
@@ -23,6 +23,8 @@ SKIN = 0.3                   # Verlet skin, in units of the largest radius
 VISIBILITY_SLACK = 1e-6      # a wall is visible while cut away by less than this x (r_i + r_j)
 REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
 _CHUNK = 4096                # pairs per vectorised visibility batch
+POWER_MIN_BUBBLES = 64       # below this, or for few pairs, third bubbles come from the overlap graph
+POWER_MIN_FRACTION = 0.2     # use the power triangulation when deciding this share of pairs or more
 
 
 class ContactFinder:
@@ -125,11 +127,14 @@ def _adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:
 
 
 def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
-                  subset: np.ndarray | None = None, adj=None) -> np.ndarray:
+                  subset: np.ndarray | None = None, adj=None, third: str = "auto") -> np.ndarray:
     """For overlapping pairs (i, j): whether their wall is visible, (m,) bool.
 
     ``i, j`` must be all the overlapping pairs (they define who can cut a wall);
     ``subset`` restricts the answer to those pair indices (the result then has their length).
+    ``third``: where the bubbles that may cut a wall come from: ``overlap`` (every bubble
+    overlapping both), ``power`` (the ring of the pair's edge in the regular
+    triangulation, see power_triples), or ``auto`` (power for many pairs of many bubbles).
 
     A point x of the wall of i and j belongs to their shared face unless a third bubble
     k has a smaller power there: |x-p_k|² - r_k² < |x-p_i|² - r_i² (= that of j on the
@@ -150,9 +155,18 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     rho = np.sqrt(np.maximum(rho2, 0.0))
     if m == 0:
         return visible
-    # third bubbles overlapping both: nonzeros of A[i] * A[j]
-    common = adj[i].multiply(adj[j]).tocoo()
-    q, k = common.row, common.col
+    q = k = None
+    use_power = third == "power" or (third == "auto" and n_b >= POWER_MIN_BUBBLES and (
+        subset is None or len(subset) >= POWER_MIN_FRACTION * adj.nnz / 2))
+    if use_power:
+        triples = power_triples(p, r, i, j)
+        if triples is not None:
+            q, k, adjacent = triples
+            visible[~adjacent] = False        # no face in the power diagram at all
+    if q is None:
+        # third bubbles overlapping both: nonzeros of A[i] * A[j]
+        common = adj[i].multiply(adj[j]).tocoo()
+        q, k = common.row, common.col
     if len(q) == 0:
         return visible
     u1, u2 = plane_basis(normal)
@@ -183,6 +197,53 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     visible[pairs] = _disk_meets_halfplanes(G, S, rho_p, tol)
     visible[held] = True
     return visible
+
+
+def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray):
+    """Third bubbles that bound each pair's face, from the regular triangulation.
+
+    The power diagram's dual is the lower convex hull of the lifted points
+    (p, |p|² - r²) (qhull, in 4-d). A pair (i, j) has a face only if it is an edge of it,
+    and its face is bounded by the ring of bubbles around that edge, so only those can
+    cut its disk. Returns (pair index q, third bubble k, adjacent (m,) bool), or None
+    when qhull cannot triangulate (too few or degenerate points). Where points are exactly
+    cospherical (symmetric formations) qhull's triangulation can drop edges whose faces have
+    zero area; that is why small systems use the overlap graph (POWER_MIN_BUBBLES).
+    """
+    alive = np.unique(np.concatenate([i, j]))
+    if len(alive) < 6:
+        return None
+    pts = p[alive]
+    lift = np.c_[pts - pts.mean(axis=0), np.sum((pts - pts.mean(axis=0)) ** 2, 1) - r[alive] ** 2]
+    try:
+        hull = ConvexHull(lift, qhull_options="Qt Qbb Qc")
+    except (QhullError, ValueError):
+        return None
+    simplices = alive[hull.simplices[hull.equations[:, 3] < 0]]     # the lower hull
+    if len(simplices) == 0:
+        return None
+    n = len(r)
+    a, b = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]).T
+    others = np.array([[2, 3], [1, 3], [1, 2], [0, 3], [0, 2], [0, 1]])
+    e0 = simplices[:, a].ravel()
+    e1 = simplices[:, b].ravel()
+    lo, hi = np.minimum(e0, e1), np.maximum(e0, e1)
+    ring = simplices[:, others.ravel()].reshape(len(simplices), 6, 2).reshape(-1, 2)
+    key = np.repeat(lo * n + hi, 2)
+    third = ring.ravel()
+    pair_key = i * n + j                     # sorted (i, j) as the finder makes them
+    order = np.argsort(pair_key)
+    at = np.searchsorted(pair_key[order], key)
+    at = np.minimum(at, len(pair_key) - 1)
+    hit = pair_key[order][at] == key
+    q = order[at[hit]]
+    k = third[hit]
+    uniq = np.unique(q * n + k)
+    q, k = uniq // n, uniq % n
+    adjacent = np.zeros(len(i), bool)
+    adjacent[q] = True
+    adjacent[np.isin(pair_key, lo * n + hi)] = True
+    return q, k, adjacent
 
 
 def _disk_meets_halfplanes(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: np.ndarray):
