@@ -7,8 +7,8 @@ simulation:
   steps: 150
   gravity: false
 bubbles:
-  - {position: [-0.045, 0.0, 0.0], radius: 0.05}
-  - {position: [0.045, 0.0, 0.0], radius: 0.04}
+  - {position: [-0.035, 0.0, 0.0], radius: 0.05}
+  - {position: [0.035, 0.0, 0.0], radius: 0.04}
 camera:
   position: [0.1, 0.08, 0.2]
   target: [0.0, 0.0, 0.0]

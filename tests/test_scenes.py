@@ -28,6 +28,10 @@ def test_scene_validates_simulates_and_renders(path, tmp_path):
     assert np.all(np.isfinite(tr.positions)) and tr.alive[-1].all()
     # settled or still: nothing flies off (every bubble stays within 1 m of the camera target)
     assert np.linalg.norm(tr.positions[-1], axis=1).max() < 1.0
+    # and every bubble ends in the foam: one that touches nothing is no foam
+    from foamcli.sim.contacts import ContactFinder
+    i, j = ContactFinder(tr.radii, "walls").find(tr.positions[-1], tr.alive[-1])
+    assert np.all(np.bincount(np.concatenate([i, j]), minlength=len(tr.radii)) > 0)
     res = foamsim("render", path, "--size", "64x36", "--frames", "0-2", "-o", tmp_path / "f_#.png")
     assert res.returncode == 0, res.stderr
     frames = sorted(os.listdir(tmp_path))

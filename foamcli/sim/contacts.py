@@ -2,7 +2,8 @@
 
 ``overlap``: every overlapping pair, the thesis's rule. ``walls`` (default): only the
 pairs that share a visible wall of the foam — adjacent cells of the power diagram
-restricted to the union of the spheres. A wall is visible when some part of its disk
+restricted to the union of the spheres — except that a bubble with no visible wall at
+all keeps every overlap (see swallowed_keep_springs). A wall is visible when some part of its disk
 (the circle where the two spheres cross) is not cut away by the walls of a third
 bubble; this is decided exactly, as the feasibility of a disk intersected with
 half-planes, so it looks at the whole disk, not at one point of it.
@@ -117,7 +118,27 @@ class ContactFinder:
                     self.visibility_evaluations += 1
                 self._vis_p[dirty] = p[dirty]
         self._vis_pairs, self._vis_mask = key, mask
-        return i[mask], j[mask]
+        return swallowed_keep_springs(p, self.r, i, j, mask)
+
+
+def swallowed_keep_springs(p, r, i: np.ndarray, j: np.ndarray, visible: np.ndarray):
+    """The walls rule's pairs, plus the compressed overlaps of a bubble with no visible wall.
+
+    A small bubble among larger ones can have its whole cell cut away (its power cell
+    empty): with no wall it would have no spring, stay where it is and vanish inside the
+    foam. Such a bubble keeps springs to the bubbles it overlaps closer than their rest
+    length; they only push, back out towards the rest distance where its walls are visible
+    again. (Keeping its stretched overlaps too would pull the foam in and collapse it.)
+    """
+    from .formations import rest_length
+    n = len(r)
+    deg = np.bincount(i[visible], minlength=n) + np.bincount(j[visible], minlength=n)
+    lost = deg == 0
+    if not lost.any():
+        return i[visible], j[visible]
+    near = np.linalg.norm(p[j] - p[i], axis=1) < rest_length(r[i], r[j])
+    keep = visible | ((lost[i] | lost[j]) & near)
+    return i[keep], j[keep]
 
 
 def _adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:
