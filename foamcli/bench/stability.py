@@ -82,7 +82,8 @@ def run_stability(quick: bool, echo=None) -> dict:
         "radius ratio": [(q, dict(ratio=q)) for q in ((1, 10, 100) if quick else (1, 2, 5, 10, 30, 100))],
         "crowding (start / rest distance)": [(c, dict(crowd=c)) for c in
                                              ((1.0, 0.4, 0.0) if quick else (1.0, 0.7, 0.4, 0.1, 0.0))],
-        "bubble count": [(c, dict(count=c)) for c in ((10, 100) if quick else (10, 100, 1000, 10_000))],
+        "bubble count": [(c, dict(count=c)) for c in ((10, 100) if quick else
+                                                      (10, 100, 1000, 10_000, 100_000))],
     }
     out = {"steps": steps, "variants": list(VARIANTS), "outcomes": list(OUTCOMES), "sweeps": {}}
     for name, rows in sweeps.items():
@@ -98,7 +99,7 @@ def run_stability(quick: bool, echo=None) -> dict:
                 if count > 1000 and label not in ("BE clamped", "symplectic"):
                     continue          # the big counts: the default and the explicit baseline
                 cells[label] = outcome(make_model(pos, radii, k_s, h, **variant),
-                                       steps if count <= 1000 else 5)
+                                       steps if count <= 1000 else (5 if count <= 10_000 else 2))
             table.append({"value": value, "cells": cells})
         out["sweeps"][name] = table
     return out
