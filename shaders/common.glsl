@@ -1,4 +1,4 @@
-// Shared by the bubble and sky shaders. Colours are linear RGB; sRGB only at the end.
+// Shared by the bubble shaders and the final pass. Colours are linear RGB; sRGB only at the end.
 
 vec3 srgb_to_linear(vec3 c) {
     return mix(c / 12.92, pow((c + 0.055) / 1.055, vec3(2.4)), step(vec3(0.04045), c));

@@ -65,7 +65,7 @@ class Renderer:
         self.bubble = (self.program("bubble.vert", "bubble.frag", self.features)
                        if self.surfaces == "mesh" else self.program("cell.vert", "cell.frag", self.features))
         self._cells = None
-        self.post = self.program("sky.vert", "post.frag",
+        self.post = self.program("fullscreen.vert", "post.frag",
                                  {k: 1 for k in self.features if k == "ENVIRONMENT"})
         self._post_vao = ctx.vertex_array(self.post, [])
         self._meshes: dict = {}
@@ -170,36 +170,13 @@ class Renderer:
         ctx.wireframe = self.wireframe
         if not self.wireframe:
             ctx.enable(mgl.CULL_FACE)
-        offsets = walls[0]
         order, px = self._draw_order(p, r, alive, eye, vp)
         if self.surfaces == "exact":
             ctx.disable(mgl.CULL_FACE)
             self._set(prog, "u_pixel_angle", 2.0 / vp[1, 1] / self.height)
-            self._draw_cells(prog, order, p, r, smoky, offsets, up=camera["up"])
-            order = []
-        u_center = prog["u_center"] if "u_center" in prog else None
-        u_radius = prog["u_radius"] if "u_radius" in prog else None
-        u_first = prog["u_wall_first"] if "u_wall_first" in prog else None
-        u_count = prog["u_wall_count"] if "u_wall_count" in prog else None
-        u_smoky = prog["u_smoky"] if "u_smoky" in prog else None
-        for b, size in zip(order, px):
-            # a wireframe shows the mesh itself: keep it coarse enough to read
-            vao = self._mesh(prog, min(level_for(size), 3) if self.wireframe else level_for(size))
-            u_center.value = tuple(p[b])
-            u_radius.value = float(r[b])
-            if u_first is not None:
-                u_first.value = int(offsets[b])
-                u_count.value = int(offsets[b + 1] - offsets[b])
-            if u_smoky is not None:
-                u_smoky.value = bool(smoky[b])
-            if self.wireframe:
-                vao.render(mgl.TRIANGLES)
-                continue
-            if not smoky[b]:
-                ctx.cull_face = "front"            # back faces first, ...
-                vao.render(mgl.TRIANGLES)
-            ctx.cull_face = "back"                 # ... then front faces
-            vao.render(mgl.TRIANGLES)
+            self._draw_cells(prog, order, p, r, smoky, walls[0], up=camera["up"])
+        else:
+            self._draw_meshes(prog, order, px, p, r, smoky, walls[0])
         ctx.disable(mgl.CULL_FACE)
         ctx.wireframe = False
         ctx.disable(mgl.BLEND)
@@ -215,6 +192,31 @@ class Renderer:
         self._post_vao.render(mgl.TRIANGLES, vertices=3)
         raw = self.out.read(components=3, alignment=1)
         return np.frombuffer(raw, np.uint8).reshape(self.height, self.width, 3)[::-1]
+
+    def _draw_meshes(self, prog, order, px, p, r, smoky, offsets):
+        """The thesis's way: one flattened icosphere per bubble, back faces then front faces."""
+        ctx, mgl = self.ctx, self.mgl
+        u_first = prog["u_wall_first"] if "u_wall_first" in prog else None
+        u_count = prog["u_wall_count"] if "u_wall_count" in prog else None
+        u_smoky = prog["u_smoky"] if "u_smoky" in prog else None
+        for b, size in zip(order, px):
+            # a wireframe shows the mesh itself: keep it coarse enough to read
+            vao = self._mesh(prog, min(level_for(size), 3) if self.wireframe else level_for(size))
+            prog["u_center"].value = tuple(p[b])
+            prog["u_radius"].value = float(r[b])
+            if u_first is not None:
+                u_first.value = int(offsets[b])
+                u_count.value = int(offsets[b + 1] - offsets[b])
+            if u_smoky is not None:
+                u_smoky.value = bool(smoky[b])
+            if self.wireframe:
+                vao.render(mgl.TRIANGLES)
+                continue
+            if not smoky[b]:
+                ctx.cull_face = "front"            # back faces first, ...
+                vao.render(mgl.TRIANGLES)
+            ctx.cull_face = "back"                 # ... then front faces
+            vao.render(mgl.TRIANGLES)
 
     def _cell_vao(self, prog):
         if self._cells is None or self._cells[0] is not prog:
