@@ -33,7 +33,7 @@ SCENES = {
         name: 120-bubble foam
         simulation: {stiffness: 40, gravity: false}
         foam: [{count: 120, radius: [0.03, 0.05], seed: 5}]
-    """, 0.1),
+    """, 0.03),
     "stiff-two": ("""
         name: stiff two-bubble case (k_s h²/m ~ 700 at h = 0.01)
         simulation: {stiffness: 5000, gravity: false}

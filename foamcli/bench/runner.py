@@ -205,7 +205,7 @@ def plot(report, folder: str, relative_to: str | None):
             for (y, x), val in np.ndenumerate(grid):
                 if not np.isnan(val):
                     ax.text(x, y, s["outcomes"][int(val)], ha="center", va="center", fontsize=6)
-            safe = "".join(ch if ch.isalnum() else "-" for ch in name).strip("-")
+            safe = "-".join("".join(ch if ch.isascii() and ch.isalnum() else " " for ch in name).split())
             save(fig, f"stability-{safe}.png", f"stability: {name}")
     if "timing" in report:
         rows = report["timing"]["rows"]
