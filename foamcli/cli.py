@@ -6,7 +6,6 @@ Exit codes: 0 ok, 1 other failure, 2 bad command line or scene, 3 no OpenGL cont
 from __future__ import annotations
 
 import json
-import os
 import signal
 import sys
 

@@ -27,7 +27,7 @@ def format_of(output: str, override: str | None = None) -> str:
     ext = os.path.splitext(output)[1].lower().lstrip(".")
     if ext in FORMATS:
         return ext
-    raise SceneError(f"cannot tell the format from the name: use .mp4, .gif, or a .png "
+    raise SceneError("cannot tell the format from the name: use .mp4, .gif, or a .png "
                      "pattern like frames/f_####.png (or --format)", output)
 
 

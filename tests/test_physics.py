@@ -8,7 +8,7 @@ from foamcli.sim.forces import Springs, damping_forces, degrees
 from foamcli.sim.formations import rest_length
 from foamcli.sim.integrators import FoamSolver
 from foamcli.sim.model import initial_state
-from foamcli.sim.system import BlockAssembler, solve
+from foamcli.sim.system import solve
 from conftest import scene
 
 
@@ -102,7 +102,6 @@ def test_damping_jacobian_matches_finite_differences():
 
 def system_of(p, v, radii, clamped, h=0.01, k_s=40.0):
     """The implicit system a FoamSolver builds for this configuration: (A, rhs, diag)."""
-    n = len(p)
     sc = scene(f"""
         simulation: {{dt: {h}, stiffness: {k_s}, contacts: overlap, gravity: false,
                       jacobian: {'clamped' if clamped else 'exact'}, solver: {{rtol: 1.0e-12}}}}

@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from foamcli import build_model
 from foamcli.render.draw import Renderer, frame_walls
 from foamcli.render.environment import resolve_environment
 from foamcli.sim.contacts import ContactFinder
-from conftest import ROOT, foamsim, scene
+from conftest import ROOT, foamsim
 
 REFERENCES = os.path.join(ROOT, "tests", "references")
 # golden-image tolerance: at most 1% of pixels may differ by more than 4/255 in any channel

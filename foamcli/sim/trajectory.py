@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import FoamError, SceneError
+from ..errors import SceneError
 from ..atomic import atomic_path
 
 # key -> (number of dimensions, dtype kind) of the interfaces.md table
@@ -73,7 +73,3 @@ class Trajectory:
                    arrays["radii"], arrays["masses"], arrays["smoky"], arrays["alive"],
                    bool(arrays.get("complete", np.array(True))),
                    str(arrays.get("message", np.array(""))))
-
-
-class TrajectoryError(FoamError):
-    pass
