@@ -58,9 +58,11 @@ void main() {
     int hit0 = -1, hit1 = -1;
 #ifdef WALLS
     int first = int(v_info.x + 0.5), count = int(v_info.y + 0.5);
-    for (int k = 0; k < count; ++k) {
+    ivec2 at = ivec2(first % u_walls_width, first / u_walls_width);   // divide once, then step
+    for (int k = 0; k < count; ++k, ++at.x) {
+        if (at.x == u_walls_width) at = ivec2(0, at.y + 1);
         int t = first + k;
-        vec4 w = texelFetch(u_walls, ivec2(t % u_walls_width, t / u_walls_width), 0);
+        vec4 w = texelFetch(u_walls, at, 0);
         float along = dot(w.xyz, d);
         float room = w.w - dot(w.xyz, u_eye);
         if (abs(along) < 1e-12) {
