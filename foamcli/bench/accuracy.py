@@ -143,9 +143,9 @@ def reference(model, T: float):
 
 
 def run_config(text: str, T: float, h: float, repeats: int, **sim):
-    """(error in mean radii, best run time s, CG iterations) of one configuration, or a failure."""
+    """One configuration to time T: {outcome, state, seconds (best of repeats), cg_iterations}."""
     model = _model(text, dt=h, steps=int(round(T / h)), **sim)
-    best, error, outcome, iters = np.inf, None, "ok", 0
+    best, iters, state = np.inf, 0, None
     for _ in range(repeats):
         solver = FoamSolver(model)
         state = initial_state(model)
@@ -154,11 +154,10 @@ def run_config(text: str, T: float, h: float, repeats: int, **sim):
             for _ in range(model.params.steps):
                 state = solver.step(state)
         except Exception as exc:     # a diverged configuration is a result, not a crash
-            return {"outcome": type(exc).__name__, "error": None, "seconds": None}
+            return {"outcome": type(exc).__name__, "seconds": None}
         best = min(best, time.perf_counter() - t0)
         iters = solver.cg_iterations
-    return {"outcome": outcome, "state": state, "seconds": best, "cg_iterations": iters,
-            "model": model, "error": error}
+    return {"outcome": "ok", "state": state, "seconds": best, "cg_iterations": iters}
 
 
 def run_accuracy(quick: bool, echo=None) -> dict:

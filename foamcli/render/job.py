@@ -16,7 +16,7 @@ from ..encode import check_size, format_of, open_writer
 from ..errors import LimitError, SceneError
 from ..progress import Progress
 from ..resources import default_scene_path
-from ..scene.loader import Scene, check_frame_limits, frame_count, load_scene
+from ..scene.loader import Scene, bubble_count, check_frame_limits, frame_count, load_scene
 
 QUALITY = {"l": (854, 480, 15.0), "m": (1280, 720, 30.0), "h": (1920, 1080, 60.0)}   # manim's presets
 
@@ -61,7 +61,7 @@ class RenderJob:
         if trajectory:
             from ..sim.trajectory import Trajectory
             traj = Trajectory.load(trajectory)
-            n = _bubble_count(scene)
+            n = bubble_count(scene.data)
             if traj.radii.shape[0] != n:
                 raise SceneError(f"the trajectory has {traj.radii.shape[0]} bubbles, the scene "
                                  f"{n}", trajectory)
@@ -158,13 +158,6 @@ class RenderJob:
                 k += 1
             if k == len(wanted):
                 return
-
-
-def _bubble_count(scene: Scene) -> int:
-    from ..sim.formations import formation_normals
-    d = scene.data
-    return len(d["bubbles"]) + sum(len(formation_normals(f["kind"])) + 1 for f in d["formations"]) \
-        + sum(f["count"] for f in d["foam"])
 
 
 def _extent(p, radii, target) -> float:

@@ -273,8 +273,7 @@ def _check_across(scene: Scene) -> None:
             raise scene.error(f"formations[{i}].frame.release", "has no frame to release "
                                                               "(frame.stiffness is 0)")
 
-    count = len(d["bubbles"]) + sum(_formation_size(f["kind"]) for f in d["formations"]) \
-        + sum(f["count"] for f in d["foam"])
+    count = bubble_count(d)
     if count == 0:
         raise SceneError("the scene has no bubbles: give bubbles, formations or foam",
                          scene.path, 1, 1)
@@ -311,9 +310,11 @@ def _limit(scene: Scene, key: str, message: str) -> LimitError:
     return LimitError(err.message, err.path, err.line, err.col, err.key)
 
 
-def _formation_size(kind: str) -> int:
+def bubble_count(data: dict) -> int:
+    """Bubbles a scene expands to: explicit ones, each formation's outer ones and centre, foams."""
     from ..sim.formations import formation_normals   # light import: numpy only
-    return len(formation_normals(kind)) + 1
+    return len(data["bubbles"]) + sum(len(formation_normals(f["kind"])) + 1 for f in data["formations"]) \
+        + sum(f["count"] for f in data["foam"])
 
 
 # --- scalar reading --------------------------------------------------------------------
