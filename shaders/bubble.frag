@@ -14,11 +14,8 @@ in vec3 v_normal;
 out vec4 f_color;
 
 #ifdef WALLS
-uniform sampler2D u_walls;
-uniform sampler2D u_wall_flags;   // texel k: 1 where this bubble draws the wall's film
-uniform int u_wall_first;
+uniform int u_wall_first;         // this bubble's walls (walls.glsl)
 uniform int u_wall_count;
-uniform int u_walls_width;
 #endif
 
 void main() {
@@ -26,15 +23,13 @@ void main() {
     bool on_wall = false;
 #ifdef WALLS
     for (int k = 0; k < u_wall_count; ++k) {
-        int t = u_wall_first + k;
-        ivec2 at = ivec2(t % u_walls_width, t / u_walls_width);
-        vec4 w = texelFetch(u_walls, at, 0);
+        vec4 w = wall_plane(u_wall_first + k);
         float side = dot(w.xyz, v_world) - w.w;
         if (side > 2e-4 * u_radius) discard;           // beyond a wall: inside the neighbour
         if (side > -2e-4 * u_radius) {
             on_wall = true;
 #ifndef ID_PASS
-            if (texelFetch(u_wall_flags, at, 0).r < 0.5) discard;   // the neighbour draws it
+            if (!wall_drawn(u_wall_first + k)) discard;   // the neighbour draws it
 #endif
         }
     }

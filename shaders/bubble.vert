@@ -12,15 +12,8 @@ out vec3 v_world;
 out vec3 v_normal;
 
 #ifdef WALLS
-uniform sampler2D u_walls;    // texel k: (n.xyz, delta), the walls of all bubbles
-uniform int u_wall_first;     // this bubble's walls are [first, first + count)
+uniform int u_wall_first;     // this bubble's walls are [first, first + count) (walls.glsl)
 uniform int u_wall_count;
-uniform int u_walls_width;
-
-vec4 wall(int k) {
-    int t = u_wall_first + k;
-    return texelFetch(u_walls, ivec2(t % u_walls_width, t / u_walls_width), 0);
-}
 #endif
 
 void main() {
@@ -30,7 +23,7 @@ void main() {
     // two sweeps: projecting onto one wall can push a vertex past an earlier one
     for (int sweep = 0; sweep < 2; ++sweep) {
         for (int k = 0; k < u_wall_count; ++k) {
-            vec4 w = wall(k);
+            vec4 w = wall_plane(u_wall_first + k);
             float lambda = w.w - dot(w.xyz, x);
             if (lambda < 0.0) {
                 x += lambda * w.xyz;

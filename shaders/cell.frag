@@ -15,23 +15,16 @@ flat in vec4 v_info;
 flat in float v_id;
 out vec4 f_color;
 
-#ifdef WALLS
-uniform sampler2D u_walls;        // texel k: (n.xyz, delta) with the cell on n·x <= delta
-uniform sampler2D u_wall_flags;   // texel k: 1 where this bubble draws the wall's film
-uniform int u_walls_width;
-#endif
-
 vec4 surface(float th, int hit, bool facing, vec3 d, float coverage, out vec3 x) {
-    // premultiplied colour of the cell's surface at ray parameter th (hit: wall texel or -1)
+    // premultiplied colour of the cell's surface at ray parameter th (hit: wall entry or < 0)
     x = u_eye + th * d;
     vec3 n_out = (x - v_center) / v_radius;
     bool on_wall = hit >= 0;
 #ifdef WALLS
     if (on_wall) {
-        ivec2 at = ivec2(hit % u_walls_width, hit / u_walls_width);
-        n_out = texelFetch(u_walls, at, 0).xyz;
+        n_out = wall_plane(hit).xyz;
 #ifndef ID_PASS
-        if (texelFetch(u_wall_flags, at, 0).r < 0.5) return vec4(0.0);   // the neighbour draws it
+        if (!wall_drawn(hit)) return vec4(0.0);   // the neighbour draws it
 #endif
     }
 #endif
@@ -58,23 +51,16 @@ void main() {
     int hit0 = -1, hit1 = -1;
 #ifdef WALLS
     int first = int(v_info.x + 0.5), count = int(v_info.y + 0.5);
-    ivec2 at = ivec2(first % u_walls_width, first / u_walls_width);   // divide once, then step
-    for (int k = 0; k < count; ++k, ++at.x) {
-        if (at.x == u_walls_width) at = ivec2(0, at.y + 1);
-        int t = first + k;
-        vec4 w = texelFetch(u_walls, at, 0);
+    for (int t = first; t < first + count; ++t) {
+        vec4 w = wall_plane(t);
         float along = dot(w.xyz, d);
         float room = w.w - dot(w.xyz, u_eye);
-        if (abs(along) < 1e-12) {
-            if (room < 0.0) discard;
-            continue;
-        }
-        float tw = room / along;
-        if (along > 0.0) {
-            if (tw < t1) { t1 = tw; hit1 = t; }
-        } else if (tw > t0) {
-            t0 = tw; hit0 = t;
-        }
+        // a ray parallel to the wall counts as leaving it far away, or at once when it
+        // runs outside (selects, not branches: a SIMD rasteriser runs both sides anyway)
+        float tw = room / (abs(along) < 1e-12 ? 1e-12 : along);
+        bool exits = along >= 0.0 || abs(along) < 1e-12;
+        if (exits && tw < t1) { t1 = tw; hit1 = t; }
+        if (!exits && tw > t0) { t0 = tw; hit0 = t; }
     }
 #endif
     if (t0 > t1 || t1 <= 0.0) discard;

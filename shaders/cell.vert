@@ -6,7 +6,7 @@ uniform mat4 u_viewproj;
 uniform vec3 u_eye;
 uniform vec3 u_up;
 
-in vec2 in_corner;            // corner of the unit quad, components ±1
+in vec2 in_corner;            // corner of a polygon around the unit circle
 in vec3 in_center;            // per instance
 in float in_radius;
 in vec4 in_info;              // wall first, wall count, smoky, unused

@@ -1,12 +1,8 @@
 // Shared by the bubble shaders and the final pass. Colours are linear RGB; sRGB only at the end.
 
-vec3 srgb_to_linear(vec3 c) {
-    return mix(c / 12.92, pow((c + 0.055) / 1.055, vec3(2.4)), step(vec3(0.04045), c));
-}
-
 #ifdef ENVIRONMENT
-uniform samplerCube u_env;
-vec3 environment(vec3 d, float lod) { return srgb_to_linear(textureLod(u_env, d, lod).rgb); }
+uniform samplerCube u_env;       // an sRGB texture: samples come back linear
+vec3 environment(vec3 d, float lod) { return textureLod(u_env, d, lod).rgb; }
 #else
 // no cube map: a plain studio gradient
 vec3 environment(vec3 d, float lod) {
@@ -39,19 +35,24 @@ vec4 shade(vec3 x, vec3 n_out, bool front, bool on_wall, bool smoky, vec3 eye,
     vec3 v = normalize(eye - x);
     vec3 n = front ? n_out : -n_out;                  // the side facing the viewer
     float cos_i = clamp(dot(n, v), 0.0, 1.0);
+    vec3 r = reflect(-v, n);
 #ifdef SMOKE
+    // one environment lookup for both kinds of film (a shader pays for both branches)
+    vec3 env = environment(smoky ? n_out : r, smoky ? 6.0 : 0.0);
     if (smoky) {
         // smoke scatters light: a soft lit white, with a little of the room around it
         float lambert = 0.5 + 0.5 * dot(n_out, normalize(light_dir));
-        vec3 ambient = environment(n_out, 6.0);
-        vec3 milk = vec3(0.82, 0.83, 0.85) * (0.35 + 0.65 * lambert) + 0.6 * ambient;
+        vec3 milk = vec3(0.82, 0.83, 0.85) * (0.35 + 0.65 * lambert) + 0.6 * env;
         float alpha = on_wall ? 0.93 : 0.82 + 0.15 * (1.0 - cos_i);
         return vec4(milk * alpha, alpha);
     }
+#else
+    vec3 env = environment(r, 0.0);
 #endif
-    float fresnel = F0 + (1.0 - F0) * pow(1.0 - cos_i, 5.0);
-    vec3 r = reflect(-v, n);
-    vec3 refl = environment(r, 0.0) * film_tint(x, cos_i, center, radius);
+    float grazing = 1.0 - cos_i;
+    float grazing2 = grazing * grazing;
+    float fresnel = F0 + (1.0 - F0) * grazing2 * grazing2 * grazing;      // Schlick
+    vec3 refl = env * film_tint(x, cos_i, center, radius);
     vec3 h = normalize(normalize(light_dir) + v);
     float spec = pow(max(dot(n, h), 0.0), 1500.0) * 1.5;
     float alpha = clamp(fresnel + 0.02, 0.0, 1.0);

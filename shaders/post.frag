@@ -2,8 +2,7 @@
 // them here (one full-screen pass, not two), then linear HDR to 8-bit sRGB with a soft
 // shoulder so highlights do not clip hard.
 uniform sampler2D u_image;
-uniform mat4 u_inv_viewproj;
-in vec2 v_ndc;
+in vec3 v_ray;
 out vec4 f_color;
 
 vec3 linear_to_srgb(vec3 c) {
@@ -11,9 +10,7 @@ vec3 linear_to_srgb(vec3 c) {
 }
 
 void main() {
-    vec4 a = u_inv_viewproj * vec4(v_ndc, -1.0, 1.0);
-    vec4 b = u_inv_viewproj * vec4(v_ndc, 1.0, 1.0);
-    vec3 d = normalize(b.xyz / b.w - a.xyz / a.w);
+    vec3 d = normalize(v_ray);
     vec4 bubbles = texelFetch(u_image, ivec2(gl_FragCoord.xy), 0);
     vec3 c = bubbles.rgb + (1.0 - bubbles.a) * environment(d, 0.0);
     c = c / (1.0 + c / 8.0);

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from foamcli.render.draw import Renderer, frame_walls
+from foamcli.render.draw import WALL_TEXTURE_WIDTH, Renderer, frame_walls, storage_buffers_usable
 from foamcli.render.environment import resolve_environment
 from foamcli.sim.contacts import ContactFinder
+from foamcli.sim.foam import grow_foam
 from conftest import ROOT, foamsim
 
 REFERENCES = os.path.join(ROOT, "tests", "references")
@@ -53,8 +54,17 @@ def test_single_bubble_matches_reference(tmp_path):
     assert got.std() > 5
 
 
+WALL_STORES = [pytest.param(False, id="wall-textures"), pytest.param(True, id="wall-buffers")]
+
+
+def need_wall_buffers(gl, wall_buffer):
+    if wall_buffer and not storage_buffers_usable(gl):
+        pytest.skip(f"this GL ({gl.info['GL_VERSION']}) has no storage buffers in the vertex stage")
+
+
+@pytest.mark.parametrize("wall_buffer", WALL_STORES)
 @pytest.mark.parametrize("surfaces", ["exact", "mesh"])
-def test_no_fragment_lies_beyond_a_wall(gl, surfaces):
+def test_no_fragment_lies_beyond_a_wall(gl, surfaces, wall_buffer):
     """Wall clipping (4.11-4.12), checked on the read-back world positions of every pixel."""
     r1, r2 = 0.05, 0.04
     p = np.array([[0.0, 0.0, 0.0], [0.06, 0.0, 0.0]])
@@ -65,7 +75,9 @@ def test_no_fragment_lies_beyond_a_wall(gl, surfaces):
     offsets, planes, _ = walls
     assert offsets.tolist() == [0, 1, 2]
     cam = {"position": [0.03, 0.12, 0.18], "target": [0.03, 0, 0], "up": [0, 1, 0], "fov": 50, "orbit": 0}
-    renderer = Renderer(gl, 200, 150, samples=1, surfaces=surfaces)
+    need_wall_buffers(gl, wall_buffer)
+    renderer = Renderer(gl, 200, 150, samples=1, surfaces=surfaces, wall_buffer=wall_buffer)
+    assert ("WALL_BUFFER" in renderer.features) == wall_buffer
     for b in (0, 1):
         # draw each bubble alone (with both bubbles' walls), so that no other surface hides any
         # of its fragments, the flat wall included
@@ -192,11 +204,30 @@ def test_exact_and_mesh_surfaces_draw_the_same_bubbles(gl):
     assert (ids["exact"] == ids["mesh"])[drawn].mean() > 0.95
 
 
+@pytest.mark.parametrize("surfaces", ["exact", "mesh"])
+def test_wall_buffers_and_wall_textures_draw_the_same_frame(gl, surfaces):
+    """The two ways walls reach the shaders (walls.glsl) give the same picture, with more
+    walls than one texture row holds (so the texture path wraps rows)."""
+    need_wall_buffers(gl, True)
+    p, radii = grow_foam(300, 0.03, 0.05, (0, 0, 0), np.random.default_rng(4))
+    alive = np.ones(len(radii), bool)
+    smoky = np.arange(len(radii)) % 7 == 0
+    walls = frame_walls(p, radii, smoky, alive, ContactFinder(radii, "walls"))
+    assert len(walls[1]) > WALL_TEXTURE_WIDTH
+    cam = {"position": [0.9, 0.5, 0.9], "target": [0, 0, 0], "up": [0, 1, 0], "fov": 40, "orbit": 0}
+    frames = [Renderer(gl, 160, 120, samples=2, smoke=True, surfaces=surfaces, wall_buffer=b)
+              .draw(p, radii, smoky, alive, walls, cam, 0.0, 0.5) for b in (False, True)]
+    assert frames[0].std() > 5
+    assert np.array_equal(frames[0], frames[1])
+
+
 def test_shader_features_follow_the_scene(gl):
+    walls = {"WALLS", "WALL_BUFFER"} if storage_buffers_usable(gl) else {"WALLS"}
     plain = Renderer(gl, 32, 32, samples=1)
-    assert set(plain.features) == {"WALLS"}
+    assert set(plain.features) == walls
+    assert set(Renderer(gl, 32, 32, samples=1, wall_buffer=False).features) == {"WALLS"}
     full = Renderer(gl, 32, 32, samples=1, smoke=True, environment=resolve_environment("default"))
-    assert set(full.features) == {"WALLS", "SMOKE", "ENVIRONMENT"}
+    assert set(full.features) == walls | {"SMOKE", "ENVIRONMENT"}
     single = Renderer(gl, 32, 32, samples=1, walls=False)
     assert single.features == {}
 

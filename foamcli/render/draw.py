@@ -5,7 +5,7 @@ Two ways to draw a bubble (``surfaces``): ``exact`` (default) ray-casts the cell
 sphere ∩ wall half-spaces, on a camera-facing quad, anti-aliased analytically; ``mesh``
 is the thesis's way, an icosphere whose vertices the vertex shader moves onto the
 walls (4.11-4.12), multisampled. Shaders are compiled with only the features the scene
-uses (#defines WALLS, SMOKE, ENVIRONMENT, WIREFRAME). Colours are linear in a half-float
+uses (#defines WALLS, WALL_BUFFER, SMOKE, ENVIRONMENT, WIREFRAME). Colours are linear in a half-float
 buffer; a last pass puts the environment behind and turns them into sRGB.
 """
 from __future__ import annotations
@@ -20,19 +20,30 @@ from .camera import view_projection
 from .mesh import icosphere, level_for
 
 WALL_TEXTURE_WIDTH = 1024
+GL_SRGB8 = 0x8C41                  # internal format: 8-bit sRGB, decoded by the sampler
 LIGHT_DIR = (0.35, 1.0, 0.55)      # key light, world space (smoke shading, highlights)
 
 
 def shader_source(name: str, defines: dict[str, object], include_common: bool) -> str:
-    """GLSL source of shaders/NAME with #defines (and common.glsl) after the version line."""
+    """GLSL source of shaders/NAME after the version line, its #defines, walls.glsl (with
+    WALLS) and common.glsl (with include_common). WALL_BUFFER needs GLSL 4.30."""
     folder = resource_dir("shaders")
-    with open(os.path.join(folder, name)) as fh:
-        body = fh.read()
-    head = "#version 330 core\n" + "".join(f"#define {k} {v}\n" for k, v in sorted(defines.items()))
+
+    def read(file):
+        with open(os.path.join(folder, file)) as fh:
+            return fh.read() + "\n"
+    version = "430" if "WALL_BUFFER" in defines else "330"
+    head = f"#version {version} core\n" + "".join(f"#define {k} {v}\n" for k, v in sorted(defines.items()))
+    if "WALLS" in defines:
+        head += read("walls.glsl")
     if include_common:
-        with open(os.path.join(folder, "common.glsl")) as fh:
-            head += fh.read() + "\n"
-    return head + body
+        head += read("common.glsl")
+    return head + read(name)
+
+
+def storage_buffers_usable(ctx) -> bool:
+    """Whether the shaders can read walls from storage buffers (walls.glsl, WALL_BUFFER)."""
+    return ctx.version_code >= 430 and int(ctx.info.get("GL_MAX_VERTEX_SHADER_STORAGE_BLOCKS", 0)) >= 2
 
 
 class Renderer:
@@ -40,7 +51,7 @@ class Renderer:
 
     def __init__(self, ctx, width: int, height: int, *, samples: int = 4,
                  environment: str | None = None, smoke: bool = False, walls: bool = True,
-                 wireframe: bool = False, surfaces: str = "exact"):
+                 wireframe: bool = False, surfaces: str = "exact", wall_buffer: bool | None = None):
         import moderngl
         self.mgl = moderngl
         self.ctx, self.width, self.height = ctx, width, height
@@ -51,7 +62,13 @@ class Renderer:
         if self.surfaces not in ("exact", "mesh"):
             raise ValueError(f"unknown surfaces {surfaces!r}")
         self.samples = 1 if self.surfaces == "exact" else max(1, min(samples, ctx.max_samples or 1))
-        self.features = {k: 1 for k, on in (("WALLS", walls), ("SMOKE", smoke),
+        # walls in storage buffers where GL has them (4.3, and the vertex stage may read
+        # them), else in textures; wall_buffer=False forces textures (tests compare the two)
+        if wall_buffer is None:
+            wall_buffer = storage_buffers_usable(ctx)
+        wall_buffer = walls and wall_buffer
+        self.features = {k: 1 for k, on in (("WALLS", walls), ("WALL_BUFFER", wall_buffer),
+                                              ("SMOKE", smoke),
                                               ("ENVIRONMENT", environment is not None),
                                               ("WIREFRAME", wireframe)) if on}
         self._programs: dict = {}
@@ -59,7 +76,10 @@ class Renderer:
         if environment is not None:
             from .environment import load_faces
             size, faces = load_faces(environment)
-            self.env_texture = ctx.texture_cube((size, size), 3, b"".join(faces))
+            # an sRGB texture: the sampler decodes to linear (a per-sample pow in the shader
+            # cost more than the rest of the lookup), and filters and mip-maps in linear light
+            self.env_texture = ctx.texture_cube((size, size), 3, b"".join(faces),
+                                                internal_format=GL_SRGB8)
             self.env_texture.build_mipmaps()
             self.env_texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
         self.bubble = (self.program("bubble.vert", "bubble.frag", self.features)
@@ -69,7 +89,7 @@ class Renderer:
                                  {k: 1 for k in self.features if k == "ENVIRONMENT"})
         self._post_vao = ctx.vertex_array(self.post, [])
         self._meshes: dict = {}
-        self._wall_tex = None
+        self._wall_store = None
         # framebuffers: multisampled linear colour -> resolved -> 8-bit sRGB
         self.color_tex = ctx.texture((width, height), 4, dtype="f2")
         self.resolved = ctx.framebuffer([self.color_tex])
@@ -99,7 +119,27 @@ class Renderer:
             self._meshes[key] = self.ctx.vertex_array(program, [(vbo, "3f", "in_unit")], ibo)
         return self._meshes[key]
 
-    def _upload_walls(self, planes: np.ndarray, flags: np.ndarray):
+    def _bind_walls(self, prog, planes: np.ndarray, flags: np.ndarray):
+        """The frame's walls where the shaders read them (walls.glsl)."""
+        if "WALL_BUFFER" in self.features:
+            data = (np.ascontiguousarray(planes, np.float32).tobytes() or bytes(16),
+                    np.ascontiguousarray(flags, np.float32).tobytes() or bytes(4))
+            if self._wall_store is None:
+                self._wall_store = tuple(self.ctx.buffer(reserve=len(d), dynamic=True) for d in data)
+            for binding, (buf, raw) in enumerate(zip(self._wall_store, data)):
+                if buf.size != len(raw):
+                    buf.orphan(len(raw))
+                buf.write(raw)
+                buf.bind_to_storage_buffer(binding)
+            return
+        self._upload_wall_textures(planes, flags)
+        self._wall_store[0].use(1)
+        self._wall_store[1].use(2)
+        self._set(prog, "u_walls", 1)
+        self._set(prog, "u_wall_flags", 2)
+        self._set(prog, "u_walls_width", WALL_TEXTURE_WIDTH)
+
+    def _upload_wall_textures(self, planes: np.ndarray, flags: np.ndarray):
         count = max(len(planes), 1)
         rows = math.ceil(count / WALL_TEXTURE_WIDTH)
         texels = np.zeros((rows * WALL_TEXTURE_WIDTH, 4), np.float32)
@@ -107,15 +147,15 @@ class Renderer:
         flag_texels = np.zeros(rows * WALL_TEXTURE_WIDTH, np.float32)
         flag_texels[:len(flags)] = flags
         size = (WALL_TEXTURE_WIDTH, rows)
-        if self._wall_tex is None or self._wall_tex[0].size != size:
-            if self._wall_tex is not None:
-                for t in self._wall_tex:
+        if self._wall_store is None or self._wall_store[0].size != size:
+            if self._wall_store is not None:
+                for t in self._wall_store:
                     t.release()
-            self._wall_tex = (self.ctx.texture(size, 4, dtype="f4"), self.ctx.texture(size, 1, dtype="f4"))
-            for t in self._wall_tex:
+            self._wall_store = (self.ctx.texture(size, 4, dtype="f4"), self.ctx.texture(size, 1, dtype="f4"))
+            for t in self._wall_store:
                 t.filter = (self.mgl.NEAREST, self.mgl.NEAREST)
-        self._wall_tex[0].write(texels.tobytes())
-        self._wall_tex[1].write(flag_texels.tobytes())
+        self._wall_store[0].write(texels.tobytes())
+        self._wall_store[1].write(flag_texels.tobytes())
 
     # -- frames ---------------------------------------------------------------------------
     def _set(self, prog, name, value):
@@ -128,12 +168,7 @@ class Renderer:
         self._set(prog, "u_light_dir", LIGHT_DIR)
         if "WALLS" in self.features:
             offsets, planes, flags = walls
-            self._upload_walls(planes, flags)
-            self._wall_tex[0].use(1)
-            self._wall_tex[1].use(2)
-            self._set(prog, "u_walls", 1)
-            self._set(prog, "u_wall_flags", 2)
-            self._set(prog, "u_walls_width", WALL_TEXTURE_WIDTH)
+            self._bind_walls(prog, planes, flags)
         if self.env_texture is not None:
             self.env_texture.use(0)
             self._set(prog, "u_env", 0)
@@ -220,8 +255,10 @@ class Renderer:
 
     def _cell_vao(self, prog):
         if self._cells is None or self._cells[0] is not prog:
-            corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], np.float32)
-            faces = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
+            # an octagon around the unit circle: 5% more area than the disk, a square 27%
+            angles = (np.arange(8) + 0.5) * (np.pi / 4)
+            corners = (np.stack([np.cos(angles), np.sin(angles)], 1) / np.cos(np.pi / 8)).astype(np.float32)
+            faces = np.array([[0, k, k + 1] for k in range(1, 7)], np.uint32)
             vbo = self.ctx.buffer(corners.tobytes())
             ibo = self.ctx.buffer(faces.tobytes())
             inst = self.ctx.buffer(reserve=1024 * 9 * 4, dynamic=True)
@@ -260,7 +297,8 @@ class Renderer:
         """
         ctx, mgl = self.ctx, self.mgl
         names = ("bubble.vert", "bubble.frag") if self.surfaces == "mesh" else ("cell.vert", "cell.frag")
-        prog = self.program(*names, {**{k: 1 for k in self.features if k == "WALLS"}, "ID_PASS": 1})
+        prog = self.program(*names, {**{k: 1 for k in self.features if k.startswith("WALL")},
+                                    "ID_PASS": 1})
         if self._id is None:
             tex = ctx.texture((self.width, self.height), 4, dtype="f4")
             self._id = (tex, ctx.framebuffer([tex], ctx.depth_renderbuffer((self.width, self.height))))
