@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from foamcli import build_model, simulate
-from foamcli.sim.contacts import ContactFinder, visible_walls
+from foamcli.sim.contacts import FACE_RAMP, ContactFinder, face_shares, face_weights, visible_walls
 from foamcli.walls import plane_basis, wall_planes
 from conftest import radius_of_gyration, scene
 
@@ -16,6 +16,11 @@ def brute_force_overlaps(p, r):
 
 def sampled_visibility(p, r, i, j, samples=40000, seed=0):
     """Independent check: dense random points on each wall's disk, tested against every bubble."""
+    return sampled_shares(p, r, i, j, samples, seed) > 0
+
+
+def sampled_shares(p, r, i, j, samples=40000, seed=0):
+    """The share of each wall's disk where no third bubble has a smaller power (sampled)."""
     rng = np.random.default_rng(seed)
     n, c, rho2 = wall_planes(p, r, i, j)
     u1, u2 = plane_basis(n)
@@ -27,7 +32,7 @@ def sampled_visibility(p, r, i, j, samples=40000, seed=0):
         power_i = np.sum((x - p[i[q]]) ** 2, 1) - r[i[q]] ** 2
         power_all = np.sum((x[:, None, :] - p[None]) ** 2, 2) - r[None] ** 2
         power_all[:, [i[q], j[q]]] = np.inf
-        out.append(bool(np.any(power_all.min(1) >= power_i)))
+        out.append(np.mean(power_all.min(1) >= power_i) if rho2[q] > 0 else 1.0)
     return np.array(out)
 
 
@@ -58,6 +63,70 @@ def test_visible_walls_agree_with_dense_sampling(seed):
     assert not np.any(sampled & ~exact)
     assert np.mean(exact == sampled) > 0.95
     assert exact.sum() < len(exact)          # the crowd hides some walls
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_face_shares_agree_with_dense_sampling(seed):
+    """The exact face area (Green's theorem on disk ∩ half-planes) against sampled disks."""
+    rng = np.random.default_rng(10 + seed)
+    p = rng.uniform(-0.06, 0.06, (14, 3))
+    r = rng.uniform(0.03, 0.05, 14)
+    i, j = brute_force_overlaps(p, r)
+    exact = face_shares(p, r, i, j)
+    sampled = sampled_shares(p, r, i, j, seed=seed)
+    # 40,000 samples: standard error <= 0.0025
+    assert np.max(np.abs(exact - sampled)) < 0.012
+    partly = (exact > 0.05) & (exact < 0.95)
+    assert partly.sum() >= 3                      # faces that are really cut, not only all or none
+    # and a face has area exactly where the visible-wall test sees one (up to slivers)
+    differ = (exact > 0) != visible_walls(p, r, i, j)
+    assert np.all(exact[differ] < 1e-6)
+
+
+def test_spring_weights_fade_with_the_face_instead_of_switching():
+    """model.md §7: a spring must not switch on and off. A third bubble slides across the
+    wall of two others: the visible flag flips once, the weight falls smoothly to 0."""
+    r = np.array([0.05, 0.05, 0.05])
+    base = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.025, 0.0, 0.0]])
+    i, j = np.array([0, 0, 1]), np.array([1, 2, 2])
+    # the cut sweeps fastest at the end (the bisector runs off as y -> 0): sample finely there
+    heights = np.concatenate([np.linspace(0.09, 0.012, 100), np.linspace(0.012, 0.0, 3000)])
+    weights, shares, flags = [], [], []
+    for y in heights:
+        p = base + [[0, 0, 0], [0, 0, 0], [0, y, 0]]
+        weights.append(face_weights(p, r, i, j)[0])
+        shares.append(face_shares(p, r, i, j)[0])
+        flags.append(visible_walls(p, r, i, j)[0])
+    weights, shares, flags = np.array(weights), np.array(shares), np.array(flags)
+    assert weights[0] == 1.0 and weights[-1] == 0.0 and flags[0] and not flags[-1]
+    assert np.count_nonzero(np.diff(flags.astype(int))) == 1        # the flag switches once
+    assert np.max(np.abs(np.diff(shares[100:]))) < 2e-3              # the face shrinks smoothly
+    assert np.max(np.abs(np.diff(weights))) < 0.1                    # and so does the weight
+    assert np.count_nonzero((weights > 0.01) & (weights < 0.99)) > 50
+    assert np.all(weights[shares >= FACE_RAMP] == 1.0)              # full springs on real faces
+
+
+def test_grown_foam_settles_instead_of_flickering():
+    """A switched spring has no equilibrium at its switch: under the visible-wall test alone
+    a random foam kept ~800 spring changes per 25 steps forever. With fading weights the
+    contact set comes to rest."""
+    model = build_model(scene("""
+        simulation: {gravity: false, stiffness: 50, damping: {viscous: 0.5, laplacian: 0.5}}
+        foam: [{count: 300, radius: [0.04, 0.06], seed: 5}]
+    """))
+    from foamcli.sim.integrators import FoamSolver
+    from foamcli.sim.model import initial_state
+    state, solver = initial_state(model), FoamSolver(model)
+    sets, moves = [], []
+    for step in range(350):
+        before = state.p
+        state = solver.step(state)
+        if step >= 300:
+            sets.append(set(zip(*(a.tolist() for a in solver.pairs))))
+            moves.append(np.median(np.linalg.norm(state.p - before, axis=1) / model.radii))
+    changes = sum(len(a ^ b) for a, b in zip(sets, sets[1:]))
+    assert changes < 100, f"{changes} spring changes in 50 steps"
+    assert np.median(moves) < 1e-3
 
 
 def test_wall_behind_a_neighbour_is_hidden():

@@ -59,7 +59,8 @@ def test_spring_jacobian_matches_finite_differences():
     p, _, radii = random_cluster(6, 1)
     i, j = all_pairs(p, radii)
     k_s, n, eps = 40.0, len(p), 1e-6
-    K = Springs(p, radii, i, j).stiffness_blocks(k_s, clamped=False)
+    w = np.random.default_rng(2).uniform(0.1, 1.0, len(i))     # fading springs (face_weights)
+    K = Springs(p, radii, i, j, w).stiffness_blocks(k_s, clamped=False)
     J = np.zeros((3 * n, 3 * n))
     for a, (ii, jj) in enumerate(zip(i, j)):
         for r_, c_ in ((ii, jj), (jj, ii)):
@@ -69,8 +70,8 @@ def test_spring_jacobian_matches_finite_differences():
     for c in range(3 * n):
         dp = np.zeros(3 * n)
         dp[c] = eps
-        fp = Springs(p + dp.reshape(n, 3), radii, i, j).forces(k_s, n).ravel()
-        fm = Springs(p - dp.reshape(n, 3), radii, i, j).forces(k_s, n).ravel()
+        fp = Springs(p + dp.reshape(n, 3), radii, i, j, w).forces(k_s, n).ravel()
+        fm = Springs(p - dp.reshape(n, 3), radii, i, j, w).forces(k_s, n).ravel()
         fd[:, c] = (fp - fm) / (2 * eps)
     assert np.max(np.abs(J - fd)) <= 1e-6 * np.max(np.abs(J))
 

@@ -17,7 +17,7 @@ import scipy.sparse as sp
 from scipy.integrate import solve_ivp
 
 from ..scene.loader import load_scene_text
-from ..sim.contacts import ContactFinder, visible_walls
+from ..sim.contacts import ContactFinder
 from ..sim.forces import Springs, anchor_forces, damping_forces, degrees, laplacian_weights
 from ..sim.integrators import FoamSolver
 from ..sim.model import build_model, initial_state
@@ -78,12 +78,8 @@ def _start(text: str):
 
 
 def _contacts(model, p):
-    alive = np.ones(model.n, bool)
-    i, j = ContactFinder(model.radii, "overlap").overlapping(p, alive)
-    if model.params.contacts == "walls" and len(i):
-        vis = visible_walls(p, model.radii, i, j)
-        i, j = i[vis], j[vis]
-    return i, j
+    """The springs at p as the solver finds them: (i, j, weights)."""
+    return ContactFinder(model.radii, model.params.contacts).springs(p, np.ones(model.n, bool))
 
 
 def reference(model, T: float):
@@ -92,12 +88,12 @@ def reference(model, T: float):
     minv = 1.0 / np.repeat(model.masses, 3)
     alive = np.ones(n, bool)
     a_idx, a_pt, a_k = model.anchor_index, model.anchor_point, model.anchor_k
-    i0, j0 = _contacts(model, model.p0)
+    i0, j0, w0 = _contacts(model, model.p0)      # held fixed: an ODE with one contact set
 
     def rhs(t, y):
         p, v = y[:3 * n].reshape(n, 3), y[3 * n:].reshape(n, 3)
         i, j = i0, j0
-        f = Springs(p, model.radii, i, j).forces(prm.stiffness, n)
+        f = Springs(p, model.radii, i, j, w0).forces(prm.stiffness, n)
         f += damping_forces(v, i, j, degrees(i, j, n), prm.c_vis, prm.c_lap, alive)
         f += anchor_forces(p, a_idx, a_pt, a_k, n) + model.masses[:, None] * prm.gravity
         return np.concatenate([v.ravel(), minv * f.ravel()])
@@ -106,7 +102,7 @@ def reference(model, T: float):
         p = y[:3 * n].reshape(n, 3)
         i, j = i0, j0
         deg = degrees(i, j, n)
-        K = Springs(p, model.radii, i, j).stiffness_blocks(prm.stiffness, clamped=False)
+        K = Springs(p, model.radii, i, j, w0).stiffness_blocks(prm.stiffness, clamped=False)
         rows, cols, vals = [], [], []
 
         def block(r_, c_, b):
@@ -136,9 +132,13 @@ def reference(model, T: float):
                     dense_output=True)
     if not sol.success:
         raise RuntimeError(f"reference solve failed: {sol.message}")
-    key0 = set(zip(i0.tolist(), j0.tolist()))
-    fixed = all(set(zip(*(a.tolist() for a in _contacts(model, sol.sol(t)[:3 * n].reshape(n, 3)))))
-                == key0 for t in np.linspace(0.0, T, 21))
+    key0 = dict(zip(zip(i0.tolist(), j0.tolist()), w0.tolist()))
+
+    def same_springs(t):
+        i, j, w = _contacts(model, sol.sol(t)[:3 * n].reshape(n, 3))
+        now = dict(zip(zip(i.tolist(), j.tolist()), w.tolist()))
+        return now.keys() == key0.keys() and all(abs(now[k] - key0[k]) < 1e-9 for k in now)
+    fixed = all(same_springs(t) for t in np.linspace(0.0, T, 21))
     return sol.y[:3 * n, -1].reshape(n, 3), fixed
 
 

@@ -8,6 +8,12 @@ all keeps every overlap (see swallowed_keep_springs). A wall is visible when som
 bubble; this is decided exactly, as the feasibility of a disk intersected with
 half-planes, so it looks at the whole disk, not at one point of it.
 
+A spring that switches on and off with its wall has no equilibrium at the switch (a
+compressed pair pushes itself apart until its face vanishes, then drifts back: it
+flickered every step and a random foam never settled). So each spring is weighted by
+its face: the exact share of the disk that is face (face_shares), ramped smoothly to
+full strength at FACE_RAMP of the disk, which nearly every real face exceeds.
+
 Pairs are found with a cKDTree and kept in a Verlet neighbour list (candidate pairs
 within r_i + r_j + skin), rebuilt only when some bubble has moved by half the skin,
 as molecular-dynamics codes do.
@@ -26,6 +32,7 @@ REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this
 _CHUNK = 4096                # pairs per vectorised visibility batch
 POWER_MIN_BUBBLES = 64       # below this, or for few pairs, third bubbles come from the overlap graph
 POWER_MIN_FRACTION = 0.2     # use the power triangulation when deciding this share of pairs or more
+FACE_RAMP = 0.02             # a spring's weight ramps up while its face grows to this share of its disk
 
 
 class ContactFinder:
@@ -42,7 +49,7 @@ class ContactFinder:
         self._cand = (np.zeros(0, int), np.zeros(0, int))
         self._vis_p = None
         self._vis_pairs = None
-        self._vis_mask = None
+        self._weights = None
         self.list_builds = 0
         self.visibility_evaluations = 0
 
@@ -77,7 +84,12 @@ class ContactFinder:
         return i[keep], j[keep]
 
     def find(self, p: np.ndarray, alive: np.ndarray):
-        """The spring pairs (i, j), i < j, under this finder's rule.
+        """The spring pairs (i, j), i < j, under this finder's rule (weights > 0)."""
+        i, j, _ = self.springs(p, alive)
+        return i, j
+
+    def springs(self, p: np.ndarray, alive: np.ndarray):
+        """The spring pairs (i, j), i < j, and their weights (m,) in (0, 1] (face_weights).
 
         Walls rule, incrementally: a pair's decision is kept while none of its bubbles
         (i, j and the third bubbles that could cut its wall) has moved more than
@@ -87,24 +99,24 @@ class ContactFinder:
         """
         i, j = self.overlapping(p, alive)
         if self.rule == "overlap" or len(i) == 0:
-            return i, j
+            return i, j, np.ones(len(i))
         n = len(self.r)
         key = i * n + j
         if self._vis_pairs is None:
-            mask = visible_walls(p, self.r, i, j)
+            weight = face_weights(p, self.r, i, j)
             self._vis_p = p.copy()
             self.visibility_evaluations += 1
         else:
             tau = REUSE_DISTANCE * float(self.r.min())
             dirty = np.sum((p - self._vis_p) ** 2, axis=1) > tau * tau
-            old_key, old_mask = self._vis_pairs, self._vis_mask
+            old_key, old_weight = self._vis_pairs, self._weights
             same = np.array_equal(key, old_key)
             if same:
-                mask, new = old_mask.copy(), np.zeros(len(key), bool)
+                weight, new = old_weight.copy(), np.zeros(len(key), bool)
             else:
                 at = np.minimum(np.searchsorted(old_key, key), len(old_key) - 1)
                 found = old_key[at] == key if len(old_key) else np.zeros(len(key), bool)
-                mask = np.where(found, old_mask[at] if len(old_key) else False, True)
+                weight = np.where(found, old_weight[at] if len(old_key) else 0.0, 1.0)
                 new = ~found
                 gone = np.setdiff1d(old_key, key, assume_unique=True)
                 for ends in (i[new], j[new], gone // n, gone % n):
@@ -114,31 +126,36 @@ class ContactFinder:
                 near_dirty = adj @ dirty.astype(np.int8) > 0
                 need = dirty[i] | dirty[j] | (near_dirty[i] & near_dirty[j]) | new
                 if need.any():
-                    mask[need] = visible_walls(p, self.r, i, j, subset=np.flatnonzero(need), adj=adj)
+                    weight[need] = face_weights(p, self.r, i, j, subset=np.flatnonzero(need), adj=adj)
                     self.visibility_evaluations += 1
                 self._vis_p[dirty] = p[dirty]
-        self._vis_pairs, self._vis_mask = key, mask
-        return swallowed_keep_springs(p, self.r, i, j, mask)
+        self._vis_pairs, self._weights = key, weight
+        w = swallowed_keep_springs(p, self.r, i, j, weight)
+        keep = w > 0.0
+        return i[keep], j[keep], w[keep]
 
 
-def swallowed_keep_springs(p, r, i: np.ndarray, j: np.ndarray, visible: np.ndarray):
-    """The walls rule's pairs, plus the compressed overlaps of a bubble with no visible wall.
+def swallowed_keep_springs(p, r, i: np.ndarray, j: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """The walls rule's weights, plus pushing springs for a bubble with no full wall, (m,).
 
     A small bubble among larger ones can have its whole cell cut away (its power cell
     empty): with no wall it would have no spring, stay where it is and vanish inside the
     foam. Such a bubble keeps springs to the bubbles it overlaps closer than their rest
     length; they only push, back out towards the rest distance where its walls are visible
     again. (Keeping its stretched overlaps too would pull the foam in and collapse it.)
+    So that nothing switches, they fade out as the bubble's strongest wall fades in:
+    a compressed overlap weighs at least 1 - (the largest wall weight of its weaker bubble).
     """
     from .formations import rest_length
     n = len(r)
-    deg = np.bincount(i[visible], minlength=n) + np.bincount(j[visible], minlength=n)
-    lost = deg == 0
+    strongest = np.zeros(n)
+    np.maximum.at(strongest, i, weight)
+    np.maximum.at(strongest, j, weight)
+    lost = 1.0 - np.minimum(strongest[i], strongest[j])
     if not lost.any():
-        return i[visible], j[visible]
+        return weight
     near = np.linalg.norm(p[j] - p[i], axis=1) < rest_length(r[i], r[j])
-    keep = visible | ((lost[i] | lost[j]) & near)
-    return i[keep], j[keep]
+    return np.maximum(weight, np.where(near, lost, 0.0))
 
 
 def _adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:
@@ -149,7 +166,34 @@ def _adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:
 
 def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
                   subset: np.ndarray | None = None, adj=None, third: str = "auto") -> np.ndarray:
-    """For overlapping pairs (i, j): whether their wall is visible, (m,) bool.
+    """For overlapping pairs (i, j): whether their wall is visible, (m,) bool (see _faces)."""
+    return _faces(p, r, i, j, subset, adj, third, areas=False)[0]
+
+
+def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
+                 subset: np.ndarray | None = None, adj=None, third: str = "auto") -> np.ndarray:
+    """For overlapping pairs (i, j): the weight of their spring, (m,) in [0, 1].
+
+    0 for a hidden wall, 1 for a wall whose visible face is at least FACE_RAMP of its
+    disk, and a smooth ramp in between, so that a spring fades in and out with its face
+    instead of switching (a switched spring has no equilibrium at the switch: the pair
+    flickers on and off every step and the foam never settles).
+    """
+    x = np.clip(face_shares(p, r, i, j, subset, adj, third) / FACE_RAMP, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)                                   # smoothstep
+
+
+def face_shares(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
+                subset: np.ndarray | None = None, adj=None, third: str = "auto") -> np.ndarray:
+    """For overlapping pairs (i, j): the share of each wall's disk that is their face, (m,).
+
+    0 for a hidden wall, 1 for a wall no third bubble cuts (or one sphere inside the other).
+    """
+    return _faces(p, r, i, j, subset, adj, third, areas=True)[1]
+
+
+def _faces(p, r, i, j, subset, adj, third, areas: bool):
+    """(visible (m,) bool, visible share of the disk (m,) float or None) for pairs (i, j).
 
     ``i, j`` must be all the overlapping pairs (they define who can cut a wall);
     ``subset`` restricts the answer to those pair indices (the result then has their length).
@@ -172,10 +216,11 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     m = len(i)
     normal, c, rho2 = wall_planes(p, r, i, j)
     visible = np.ones(m, bool)
+    fraction = np.ones(m) if areas else None
     held = rho2 <= 0.0
     rho = np.sqrt(np.maximum(rho2, 0.0))
     if m == 0:
-        return visible
+        return visible, fraction
     q = k = None
     use_power = third == "power" or (third == "auto" and n_b >= POWER_MIN_BUBBLES and (
         subset is None or len(subset) >= POWER_MIN_FRACTION * adj.nnz / 2))
@@ -189,7 +234,7 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
         common = adj[i].multiply(adj[j]).tocoo()
         q, k = common.row, common.col
     if len(q) == 0:
-        return visible
+        return visible, fraction
     u1, u2 = plane_basis(normal)
     e = p[k] - p[i[q]]                               # (t, 3), relative to p_i for precision
     # 2 z·e <= |e|² - r_k² + r_i² with z = c n + a u1 + b u2 in the wall's plane
@@ -217,7 +262,15 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     tol = VISIBILITY_SLACK * (r[i[pairs]] + r[j[pairs]])
     visible[pairs] = _disk_meets_halfplanes(G, S, rho_p, tol)
     visible[held] = True
-    return visible
+    if areas:
+        fraction[~visible] = 0.0
+        seen = visible[pairs]
+        at = np.flatnonzero(seen)
+        for lo in range(0, len(at), _CHUNK):
+            idx = at[lo:lo + _CHUNK]
+            fraction[pairs[idx]] = _face_fraction(G[idx], S[idx], rho_p[idx], tol[idx])
+        fraction[held] = 1.0
+    return visible, fraction
 
 
 def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray):
@@ -285,7 +338,7 @@ def _disk_meets_halfplanes(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: n
             idx = open_[lo:lo + _CHUNK]
             g, s = G[idx, :k], np.where(np.isfinite(S[idx, :k]), S[idx, :k], 4.0 * rho[idx, None])
             y = _vertices(g, s, rho[idx])                                    # (c, q, 2)
-            slack = s[:, None, :] - np.einsum("cqd,cld->cql", y, g)
+            slack = s[:, None, :] - _dots(y, g)
             ok = (np.minimum(slack.min(axis=2), rho[idx, None] - np.linalg.norm(y, axis=2))
                   >= -tol[idx, None])
             any_ok = ok.any(axis=1)
@@ -299,6 +352,52 @@ def _disk_meets_halfplanes(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: n
         open_ = open_[open_ >= 0]
         k *= 2
     return result
+
+
+def _face_fraction(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """Area of {|y| <= rho} ∩ {G_l·y <= S_l for all l} over the disk's area, (b,).
+
+    Green's theorem on the region's boundary, A = ½ ∮ y·n ds: a piece of line l (where
+    y·n = S_l) adds ½ S_l × its length, an arc of the circle ½ rho² × its angle. Line l's
+    piece is its chord clipped by the other lines (1-d intervals); the arcs run
+    counter-clockwise from where a line's cut-off cap ends to where the next one begins,
+    so their total angle is Σ ends - Σ starts over the crossings that no other line cuts
+    away, plus 2π if the arc through angle 0 wraps. G, S as in _disk_meets_halfplanes.
+    """
+    b, w, _ = G.shape
+    S = np.where(np.isfinite(S), S, 4.0 * rho[:, None])
+    along = np.stack([-G[..., 1], G[..., 0]], -1)                   # direction of each line
+    foot = G * S[..., None]
+    half = np.sqrt(np.maximum(rho[:, None] ** 2 - S ** 2, 0.0))     # half its chord
+    # line l's points foot_l + t along_l meet line m's half-plane where t·c <= e
+    c = _dots(along, G)
+    e = S[:, None, :] - _dots(foot, G)
+    other = ~np.eye(w, dtype=bool)[None]
+    up, down = (c > 1e-12) & other, (c < -1e-12) & other
+    bound = e / np.where(up | down, c, 1.0)
+    hi = np.minimum(half, np.where(up, bound, np.inf).min(axis=2))
+    lo = np.maximum(-half, np.where(down, bound, -np.inf).max(axis=2))
+    parallel_out = (other & ~up & ~down & (e < -tol[:, None, None])).any(axis=2)
+    crosses = np.abs(S) < rho[:, None]
+    length = np.where(crosses & ~parallel_out, np.maximum(hi - lo, 0.0), 0.0)
+    area = 0.5 * np.sum(S * length, axis=1)
+    # the arcs: line l's cap spans angles phi_l ± alpha_l
+    phi = np.arctan2(G[..., 1], G[..., 0])
+    alpha = np.arccos(np.clip(S / rho[:, None], -1.0, 1.0))
+    theta = np.zeros(b)
+    for sign in (1.0, -1.0):                        # +: an arc starts there, -: one ends
+        angle = phi + sign * alpha
+        y = rho[:, None, None] * np.stack([np.cos(angle), np.sin(angle)], -1)
+        slack = S[:, None, :] - _dots(y, G)
+        kept = crosses & ((slack >= -tol[:, None, None]) | ~other).all(axis=2)
+        theta -= sign * np.sum(np.where(kept, np.mod(angle, 2.0 * np.pi), 0.0), axis=1)
+    theta += 2.0 * np.pi * (rho[:, None] * G[..., 0] <= S + tol[:, None]).all(axis=1)
+    return np.clip((area + 0.5 * rho ** 2 * theta) / (np.pi * rho ** 2), 0.0, 1.0)
+
+
+def _dots(a: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """out[b, q, l] = a[b, q]·g[b, l] for 2-vectors (einsum is slow for so short a sum)."""
+    return a[:, :, None, 0] * g[:, None, :, 0] + a[:, :, None, 1] * g[:, None, :, 1]
 
 
 def _vertices(g: np.ndarray, s: np.ndarray, rho: np.ndarray) -> np.ndarray:

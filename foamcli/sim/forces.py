@@ -23,8 +23,11 @@ def scatter(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
 class Springs:
     """Geometry of the springs at one configuration: directions, lengths, rest lengths."""
 
-    def __init__(self, p: np.ndarray, radii: np.ndarray, i: np.ndarray, j: np.ndarray):
+    def __init__(self, p: np.ndarray, radii: np.ndarray, i: np.ndarray, j: np.ndarray,
+                 weight: np.ndarray | None = None):
+        # weight (m,): each spring's share of k_s (contacts.face_weights; 1 = the thesis)
         self.i, self.j = i, j
+        self.weight = np.ones(len(i)) if weight is None else np.asarray(weight, float)
         self.rest = rest_length(radii[i], radii[j])                 # L_ij (5.2)
         d = p[j] - p[i]
         length = np.linalg.norm(d, axis=1)
@@ -38,16 +41,18 @@ class Springs:
         self.coincident = tiny
 
     def energy(self, k_s: float) -> float:
-        """Spring energy, J: sum of 1/2 k_s (l - L)² (5.3)."""
-        return 0.5 * k_s * float(np.sum((self.length - self.rest) ** 2))
+        """Spring energy, J: sum of 1/2 w k_s (l - L)² (5.3)."""
+        return 0.5 * k_s * float(np.sum(self.weight * (self.length - self.rest) ** 2))
 
     def forces(self, k_s: float, n_bubbles: int) -> np.ndarray:
-        """Spring forces (n, 3), N: f_i = +k_s (l - L) n_ij (5.4 with its sign typo fixed)."""
-        f = (k_s * (self.length - self.rest))[:, None] * self.n
+        """Spring forces (n, 3), N: f_i = +w k_s (l - L) n_ij (5.4 with its sign typo fixed)."""
+        f = (k_s * self.weight * (self.length - self.rest))[:, None] * self.n
         return scatter(self.i, f, n_bubbles) - scatter(self.j, f, n_bubbles)
 
     def stiffness_blocks(self, k_s: float, clamped: bool) -> np.ndarray:
-        """K_ij = k_s [n nᵀ + (1 - L/l)(I - n nᵀ)] = ∂f_i/∂p_j (5.16), (m, 3, 3).
+        """K_ij = w k_s [n nᵀ + (1 - L/l)(I - n nᵀ)] = ∂f_i/∂p_j (5.16), (m, 3, 3).
+
+        The weight is held fixed within a step, as the contact set is.
 
         ``clamped`` drops the negative transverse term of compressed springs (Choi & Ko
         2002), so every K_ij is positive semi-definite and the system matrix definite.
@@ -57,7 +62,7 @@ class Springs:
             transverse = np.maximum(transverse, 0.0)
         nn = self.n[:, :, None] * self.n[:, None, :]
         eye = np.eye(3)[None]
-        return k_s * (nn + transverse[:, None, None] * (eye - nn))
+        return (k_s * self.weight)[:, None, None] * (nn + transverse[:, None, None] * (eye - nn))
 
 
 def degrees(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:

@@ -62,9 +62,9 @@ class FoamSolver:
         """Kinetic + spring + gravity + frame energy, J, of the alive bubbles."""
         m, prm = self.model, self.model.params
         alive = state.alive
-        i, j = self.finder.find(state.p, alive)
+        i, j, w = self.finder.springs(state.p, alive)
         e = 0.5 * float(np.sum(m.masses[alive] * np.sum(state.v[alive] ** 2, axis=1)))
-        e += Springs(state.p, m.radii, i, j).energy(prm.stiffness)
+        e += Springs(state.p, m.radii, i, j, w).energy(prm.stiffness)
         e -= float(np.sum(m.masses[alive] * (state.p[alive] @ prm.gravity)))
         idx, pt, k = self.active_anchors(alive, state.t)
         e += 0.5 * float(np.sum(k * np.sum((state.p[idx] - pt) ** 2, axis=1)))
@@ -76,8 +76,9 @@ class FoamSolver:
         m, prm = self.model, self.model.params
         n = m.n
         alive = m.spawn <= state.t + 1e-9 * prm.dt
-        i, j = self.pairs = self.finder.find(state.p, alive)
-        springs = Springs(state.p, m.radii, i, j)
+        i, j, w = self.finder.springs(state.p, alive)
+        self.pairs = (i, j)
+        springs = Springs(state.p, m.radii, i, j, w)
         a_idx, a_pt, a_k = self.active_anchors(alive, state.t)
         f = springs.forces(prm.stiffness, n) + anchor_forces(state.p, a_idx, a_pt, a_k, n)
         f += m.masses[:, None] * prm.gravity[None, :]
