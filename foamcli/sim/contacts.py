@@ -33,6 +33,7 @@ _CHUNK = 4096                # pairs per vectorised visibility batch
 POWER_MIN_BUBBLES = 64       # below this, or for few pairs, third bubbles come from the overlap graph
 POWER_MIN_FRACTION = 0.2     # use the power triangulation when deciding this share of pairs or more
 FACE_RAMP = 0.02             # a spring's weight ramps up while its face grows to this share of its disk
+AREA_CERTAIN = 0.05          # face shares are computed exactly below this (> FACE_RAMP), else 1
 
 
 class ContactFinder:
@@ -167,7 +168,7 @@ def _adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:
 def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
                   subset: np.ndarray | None = None, adj=None, third: str = "auto") -> np.ndarray:
     """For overlapping pairs (i, j): whether their wall is visible, (m,) bool (see _faces)."""
-    return _faces(p, r, i, j, subset, adj, third, areas=False)[0]
+    return _faces(p, r, i, j, subset, adj, third, areas=None)[0]
 
 
 def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
@@ -179,21 +180,26 @@ def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     instead of switching (a switched spring has no equilibrium at the switch: the pair
     flickers on and off every step and the foam never settles).
     """
-    x = np.clip(face_shares(p, r, i, j, subset, adj, third) / FACE_RAMP, 0.0, 1.0)
+    share = face_shares(p, r, i, j, subset, adj, third, exact_below=AREA_CERTAIN)
+    x = np.clip(share / FACE_RAMP, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)                                   # smoothstep
 
 
 def face_shares(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
-                subset: np.ndarray | None = None, adj=None, third: str = "auto") -> np.ndarray:
+                subset: np.ndarray | None = None, adj=None, third: str = "auto",
+                exact_below: float = 1.0) -> np.ndarray:
     """For overlapping pairs (i, j): the share of each wall's disk that is their face, (m,).
 
     0 for a hidden wall, 1 for a wall no third bubble cuts (or one sphere inside the other).
+    A face that provably holds at least ``exact_below`` of its disk may be given as 1:
+    the exact area is computed only where it could matter.
     """
-    return _faces(p, r, i, j, subset, adj, third, areas=True)[1]
+    return _faces(p, r, i, j, subset, adj, third, areas=exact_below)[1]
 
 
-def _faces(p, r, i, j, subset, adj, third, areas: bool):
-    """(visible (m,) bool, visible share of the disk (m,) float or None) for pairs (i, j).
+def _faces(p, r, i, j, subset, adj, third, areas: float | None):
+    """(visible (m,) bool, visible share of the disk (m,) float or None) for pairs (i, j);
+    shares are computed (exactly below ``areas``, see face_shares) unless areas is None.
 
     ``i, j`` must be all the overlapping pairs (they define who can cut a wall);
     ``subset`` restricts the answer to those pair indices (the result then has their length).
@@ -216,7 +222,7 @@ def _faces(p, r, i, j, subset, adj, third, areas: bool):
     m = len(i)
     normal, c, rho2 = wall_planes(p, r, i, j)
     visible = np.ones(m, bool)
-    fraction = np.ones(m) if areas else None
+    fraction = np.ones(m) if areas is not None else None
     held = rho2 <= 0.0
     rho = np.sqrt(np.maximum(rho2, 0.0))
     if m == 0:
@@ -260,11 +266,13 @@ def _faces(p, r, i, j, subset, adj, third, areas: bool):
     S[np.repeat(np.arange(len(pairs)), count), slot] = dist
     rho_p = rho[pairs]
     tol = VISIBILITY_SLACK * (r[i[pairs]] + r[j[pairs]])
-    visible[pairs] = _disk_meets_halfplanes(G, S, rho_p, tol)
+    visible[pairs], depth = _disk_meets_halfplanes(G, S, rho_p, tol)
     visible[held] = True
-    if areas:
+    if areas is not None:
         fraction[~visible] = 0.0
-        seen = visible[pairs]
+        # a face that holds a disk of radius sqrt(areas) rho is at least that share of its
+        # disk: the exact area is needed only below
+        seen = visible[pairs] & (depth < np.sqrt(areas) * rho_p)
         at = np.flatnonzero(seen)
         for lo in range(0, len(at), _CHUNK):
             idx = at[lo:lo + _CHUNK]
@@ -321,15 +329,18 @@ def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray):
 
 
 def _disk_meets_halfplanes(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: np.ndarray):
-    """Whether {|y| <= rho} ∩ {G_l·y <= S_l for all l} is non-empty, (b,) bool.
+    """Whether {|y| <= rho} ∩ {G_l·y <= S_l for all l} is non-empty, (b,) bool, and a
+    lower bound on the radius of a disk inside that region, (b,) (0 where unknown).
 
     G : (b, w, 2) unit normals, S : (b, w) offsets, sorted deepest cut first and padded
     with S = inf. Active set: decide with the first K lines — if they already leave
     nothing, the pair is hidden; if the centroid of their feasible vertices meets every
-    line, it is visible — and double K for the pairs still open. At K = w it is exact.
+    line, it is visible (and its distance to the nearest line or the circle bounds the
+    region's inradius) — and double K for the pairs still open. At K = w it is exact.
     """
     b, w, _ = G.shape
     result = np.zeros(b, bool)
+    depth = np.zeros(b)
     open_ = np.arange(b)
     k = 4
     while len(open_):
@@ -344,14 +355,17 @@ def _disk_meets_halfplanes(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: n
             any_ok = ok.any(axis=1)
             centroid = (y * ok[..., None]).sum(axis=1) / np.maximum(ok.sum(axis=1), 1)[:, None]
             all_s = np.where(np.isfinite(S[idx]), S[idx], np.inf)
-            meets_all = (all_s - np.einsum("cd,cld->cl", centroid, G[idx])).min(axis=1) >= -tol[idx]
+            room = np.minimum((all_s - np.einsum("cd,cld->cl", centroid, G[idx])).min(axis=1),
+                              rho[idx] - np.linalg.norm(centroid, axis=1))
+            meets_all = room >= -tol[idx]
             result[idx] = any_ok & (meets_all | (k >= w))
+            depth[idx] = np.where(any_ok, np.maximum(room, 0.0), 0.0)
             # decided: hidden (no vertex), visible (centroid meets all), or exact (k = w)
             undecided = any_ok & ~meets_all & (k < w)
             open_[lo:lo + _CHUNK] = np.where(undecided, idx, -1)
         open_ = open_[open_ >= 0]
         k *= 2
-    return result
+    return result, depth
 
 
 def _face_fraction(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: np.ndarray) -> np.ndarray:
