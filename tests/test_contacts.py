@@ -50,6 +50,33 @@ def test_neighbour_list_finds_exactly_the_overlapping_pairs():
     assert finder.list_builds < 5
 
 
+def test_overlaps_stay_exact_while_only_pairs_near_touching_are_rechecked():
+    """A resting foam re-checks only candidates within OVERLAP_MARGIN of touching; pairs
+    that cross r_i + r_j by tiny motions must still come and go exactly."""
+    rng = np.random.default_rng(8)
+    p = rng.uniform(-0.2, 0.2, (200, 3))
+    r = rng.uniform(0.03, 0.05, 200)
+    finder = ContactFinder(r, "overlap")
+    alive = np.ones(200, bool)
+    finder.overlapping(p, alive)
+    i, j = brute_force_overlaps(p, r)
+    gap = np.linalg.norm(p[j] - p[i], axis=1) - r[i] - r[j]
+    q = np.argmin(np.abs(gap))                       # the pair nearest to touching
+    assert abs(gap[q]) < 1e-4                        # well inside the margin (1.5e-3 here)
+    delta = (abs(gap[q]) + 4e-6) / 4                 # four steps take it across
+    changed = 0
+    for step in range(30):
+        # push that pair across its touching distance and back, everything else jitters
+        p = p + rng.normal(0, 2e-7, p.shape)
+        unit = (p[j[q]] - p[i[q]]) / np.linalg.norm(p[j[q]] - p[i[q]])
+        p[j[q]] += np.sign(gap[q]) * delta * unit * (-1 if step % 10 < 5 else 1)
+        got = set(zip(*finder.overlapping(p, alive)))
+        assert got == set(zip(*brute_force_overlaps(p, r)))
+        changed += (i[q], j[q]) in got
+    assert 0 < changed < 30                          # it really crossed, both ways
+    assert finder.list_builds == 1
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_visible_walls_agree_with_dense_sampling(seed):
     rng = np.random.default_rng(seed)

@@ -229,3 +229,18 @@ def test_coincident_centres_are_pushed_apart_without_nan():
     assert np.all(np.isfinite(tr.positions))
     d = np.linalg.norm(tr.positions[-1, 1] - tr.positions[-1, 0])
     assert abs(d - rest_length(0.05, 0.05)) < 1e-3 * 0.05
+
+
+def test_threaded_products_equal_the_matrix():
+    """Large systems run CG's products in bands of rows on several threads (system.row_split)."""
+    import scipy.sparse.linalg as spla
+    from foamcli.sim.system import row_split
+    model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
+    solver = FoamSolver(model)
+    A, b, diag = solver.build_system(initial_state(model))
+    x = np.random.default_rng(0).normal(size=A.shape[0])
+    for parts in (2, 3):
+        assert np.allclose(row_split(A, parts) @ x, A @ x, rtol=1e-14, atol=1e-14 * np.abs(A @ x).max())
+    plain, _ = spla.cg(A, b, rtol=1e-10, atol=0.0, maxiter=500)
+    threaded, _ = spla.cg(row_split(A, 2), b, rtol=1e-10, atol=0.0, maxiter=500)
+    assert np.allclose(plain, threaded, rtol=1e-12, atol=1e-12 * np.abs(plain).max())

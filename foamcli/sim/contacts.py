@@ -33,6 +33,7 @@ _CHUNK = 4096                # pairs per vectorised visibility batch
 POWER_MIN_BUBBLES = 64       # below this, or for few pairs, third bubbles come from the overlap graph
 POWER_MIN_FRACTION = 0.2     # use the power triangulation when deciding this share of pairs or more
 FACE_RAMP = 0.02             # a spring's weight ramps up while its face grows to this share of its disk
+OVERLAP_MARGIN = 0.05        # x min radius: pairs this near touching are re-checked every step
 AREA_CERTAIN = 0.05          # face shares are computed exactly below this (> FACE_RAMP), else 1
 
 
@@ -48,6 +49,7 @@ class ContactFinder:
         self._list_p = None
         self._list_alive = None
         self._cand = (np.zeros(0, int), np.zeros(0, int))
+        self._overlap = None
         self._vis_p = None
         self._vis_pairs = None
         self._weights = None
@@ -78,11 +80,30 @@ class ContactFinder:
         return self._cand
 
     def overlapping(self, p: np.ndarray, alive: np.ndarray):
-        """Pairs (i < j) of alive bubbles with |p_j - p_i| < r_i + r_j, sorted."""
+        """Pairs (i < j) of alive bubbles with |p_j - p_i| < r_i + r_j, sorted.
+
+        Exact every call, but cheap while a foam rests: after a full pass, only candidates
+        within OVERLAP_MARGIN of touching can change until some bubble has moved half of it.
+        """
         i, j = self.candidates(p, alive)
-        d2 = np.sum((p[j] - p[i]) ** 2, axis=1)
-        keep = d2 < (self.r[i] + self.r[j]) ** 2
-        return i[keep], j[keep]
+        margin = OVERLAP_MARGIN * float(self.r.min()) if len(self.r) else 0.0
+        ov = self._overlap
+        if ov is None or ov["build"] != self.list_builds or \
+                np.max(np.sum((p - ov["p"]) ** 2, axis=1), initial=0.0) > (0.5 * margin) ** 2:
+            touch = self.r[i] + self.r[j]
+            gap = np.sqrt(np.sum((p[j] - p[i]) ** 2, axis=1)) - touch
+            keep = gap < 0.0
+            near = np.flatnonzero(np.abs(gap) < margin)
+            self._overlap = ov = {"build": self.list_builds, "p": p.copy(), "keep": keep,
+                                  "near": near, "touch2": touch[near] ** 2,
+                                  "pairs": (i[keep], j[keep])}
+            return ov["pairs"]
+        near = ov["near"]
+        now = np.sum((p[j[near]] - p[i[near]]) ** 2, axis=1) < ov["touch2"]
+        if not np.array_equal(now, ov["keep"][near]):
+            ov["keep"][near] = now
+            ov["pairs"] = (i[ov["keep"]], j[ov["keep"]])
+        return ov["pairs"]
 
     def find(self, p: np.ndarray, alive: np.ndarray):
         """The spring pairs (i, j), i < j, under this finder's rule (weights > 0)."""
@@ -150,13 +171,17 @@ def swallowed_keep_springs(p, r, i: np.ndarray, j: np.ndarray, weight: np.ndarra
     from .formations import rest_length
     n = len(r)
     strongest = np.zeros(n)
-    np.maximum.at(strongest, i, weight)
-    np.maximum.at(strongest, j, weight)
-    lost = 1.0 - np.minimum(strongest[i], strongest[j])
-    if not lost.any():
+    on = np.flatnonzero(weight > 0.0)
+    np.maximum.at(strongest, i[on], weight[on])
+    np.maximum.at(strongest, j[on], weight[on])
+    weak = np.flatnonzero(np.minimum(strongest[i], strongest[j]) < 1.0)
+    if not len(weak):
         return weight
-    near = np.linalg.norm(p[j] - p[i], axis=1) < rest_length(r[i], r[j])
-    return np.maximum(weight, np.where(near, lost, 0.0))
+    a, b = i[weak], j[weak]
+    near = np.sum((p[b] - p[a]) ** 2, axis=1) < rest_length(r[a], r[b]) ** 2
+    out = weight.copy()
+    out[weak] = np.maximum(weight[weak], np.where(near, 1.0 - np.minimum(strongest[a], strongest[b]), 0.0))
+    return out
 
 
 def _adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:

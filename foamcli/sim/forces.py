@@ -34,8 +34,9 @@ class Springs:
         tiny = length < COINCIDENT * self.rest
         # coincident centres: the direction is undefined; pick a fixed one per pair so that
         # the pair is pushed apart along a reproducible axis instead of producing NaN
-        fallback = np.stack([np.ones(len(i)), 0.5 * np.sin(i + 2.0 * j), 0.5 * np.cos(i - j)], 1)
-        d = np.where(tiny[:, None], fallback, d)
+        if tiny.any():
+            a, b = i[tiny], j[tiny]
+            d[tiny] = np.stack([np.ones(len(a)), 0.5 * np.sin(a + 2.0 * b), 0.5 * np.cos(a - b)], 1)
         self.length = np.where(tiny, COINCIDENT * self.rest, length)
         self.n = d / np.linalg.norm(d, axis=1, keepdims=True)
         self.coincident = tiny
@@ -57,12 +58,19 @@ class Springs:
         ``clamped`` drops the negative transverse term of compressed springs (Choi & Ko
         2002), so every K_ij is positive semi-definite and the system matrix definite.
         """
+        iso, along = self.stiffness_parts(k_s, clamped)
+        K = along[:, None, None] * (self.n[:, :, None] * self.n[:, None, :])
+        K.reshape(-1, 9)[:, ::4] += iso[:, None]
+        return K
+
+    def stiffness_parts(self, k_s: float, clamped: bool):
+        """(a, b), (m,) each, with K_ij = a I + b n nᵀ (the same K as stiffness_blocks):
+        a = w k_s (1 - L/l), b = w k_s L/l."""
         transverse = 1.0 - self.rest / self.length
         if clamped:
             transverse = np.maximum(transverse, 0.0)
-        nn = self.n[:, :, None] * self.n[:, None, :]
-        eye = np.eye(3)[None]
-        return (k_s * self.weight)[:, None, None] * (nn + transverse[:, None, None] * (eye - nn))
+        kw = k_s * self.weight
+        return kw * transverse, kw * (1.0 - transverse)
 
 
 def degrees(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:

@@ -90,20 +90,22 @@ class FoamSolver:
         h, n = prm.dt, m.n
         alive, (i, j), springs, f = self.forces(state)
         deg = degrees(i, j, n)
-        K = springs.stiffness_blocks(prm.stiffness, clamped=prm.jacobian == "clamped")
-        eye = np.eye(3)[None]
         damp = (prm.c_vis + prm.c_lap * (deg > 0)) * alive
         a_idx, _, a_k = self.active_anchors(alive, state.t)
         k_frame = np.bincount(a_idx, weights=a_k, minlength=n)
-        K9 = K.reshape(-1, 9)
-        sumK = np.stack([np.bincount(i, weights=K9[:, c], minlength=n)
-                         + np.bincount(j, weights=K9[:, c], minlength=n) for c in range(9)], 1)
-        # A = M - h ∂f/∂v - h² ∂f/∂p: diagonal (m + h c_i + h² k_frame) I + h² Σ_j K_ij,
-        # off-diagonal -h c_lap / sqrt(|O_i||O_j|) I - h² K_ij   (5.14-5.16)
-        diag = (m.masses + h * damp + h * h * k_frame)[:, None, None] * eye \
-            + h * h * sumK.reshape(n, 3, 3)
+        # A = M - h ∂f/∂v - h² ∂f/∂p: off-diagonal -h c_lap / sqrt(|O_i||O_j|) I - h² K_ij,
+        # diagonal (m + h c_i + h² k_frame) I + h² Σ_j K_ij   (5.14-5.16), built from
+        # K = a I + b n nᵀ without (m, 3, 3) temporaries: a 100k foam has 660k springs
+        iso, along = springs.stiffness_parts(prm.stiffness, clamped=prm.jacobian == "clamped")
         w = laplacian_weights(i, j, deg) if len(i) else np.zeros(0)
-        off = -(h * prm.c_lap * w)[:, None, None] * eye - h * h * K
+        off = (-h * h * along)[:, None, None] * (springs.n[:, :, None] * springs.n[:, None, :])
+        off_iso = h * prm.c_lap * w + h * h * iso
+        off.reshape(-1, 9)[:, ::4] -= off_iso[:, None]
+        # h² Σ_j K_ij = -Σ_j off_ij - h c_lap Σ_j w_ij I
+        lap_sum = np.bincount(i, weights=w, minlength=n) + np.bincount(j, weights=w, minlength=n)
+        diag = -self.assembler.spring_sums(n, i, j, off)
+        diag.reshape(-1, 9)[:, ::4] += (m.masses + h * damp + h * h * k_frame
+                                        - h * prm.c_lap * lap_sum)[:, None]
         A = self.assembler.assemble(n, i, j, diag, off)
         self.matrix_builds += 1
         rhs = m.masses[:, None] * state.v + h * f

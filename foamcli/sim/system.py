@@ -8,11 +8,15 @@ done once per contact set and reused while the contacts stay the same.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+
+THREADED_MIN_BUBBLES = 20_000     # from this size CG's products run in several threads
 
 
 class BlockAssembler:
@@ -23,21 +27,70 @@ class BlockAssembler:
         self._layout = None
         self.layouts = 0          # how often the block layout had to be sorted anew
 
+    def _ensure_layout(self, n: int, i: np.ndarray, j: np.ndarray):
+        if (self._pairs is not None and self._pairs[0] == n and np.array_equal(self._pairs[1], i)
+                and np.array_equal(self._pairs[2], j)):
+            return self._layout
+        m = len(i)
+        rows = np.concatenate([np.arange(n), i, j])
+        cols = np.concatenate([np.arange(n), j, i])
+        order = np.lexsort((cols, rows))
+        where = np.empty_like(order)
+        where[order] = np.arange(len(order))          # block k of [diag, off, off] goes there
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))])
+        data = np.zeros((n + 2 * m, 3, 3))
+        A = sp.bsr_matrix((data, cols[order].astype(np.int32), indptr.astype(np.int32)),
+                          shape=(3 * n, 3 * n))
+        # incidence (n, m): row sums of spring blocks per bubble in one sparse product
+        ends = sp.csr_matrix((np.ones(2 * m), (np.concatenate([i, j]), np.tile(np.arange(m), 2))),
+                             shape=(n, m))
+        self._layout = (where[:n], where[n:n + m], where[n + m:], A, ends)
+        self._pairs = (n, i.copy(), j.copy())
+        self.layouts += 1
+        return self._layout
+
+    def spring_sums(self, n: int, i: np.ndarray, j: np.ndarray, blocks: np.ndarray) -> np.ndarray:
+        """Σ over each bubble's springs of their blocks (m, 3, 3) -> (n, 3, 3)."""
+        ends = self._ensure_layout(n, i, j)[4]
+        return np.asarray(ends @ blocks.reshape(-1, 9)).reshape(n, 3, 3)
+
     def assemble(self, n: int, i: np.ndarray, j: np.ndarray, diag: np.ndarray,
                  off: np.ndarray) -> sp.bsr_matrix:
-        if (self._pairs is None or self._pairs[0] != n or not np.array_equal(self._pairs[1], i)
-                or not np.array_equal(self._pairs[2], j)):
-            rows = np.concatenate([np.arange(n), i, j])
-            cols = np.concatenate([np.arange(n), j, i])
-            order = np.lexsort((cols, rows))
-            indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))])
-            self._layout = (order, cols[order].astype(np.int32), indptr.astype(np.int32))
-            self._pairs = (n, i.copy(), j.copy())
-            self.layouts += 1
-        order, indices, indptr = self._layout
+        """The matrix, written into the cached layout (the returned matrix is reused:
+        the next call overwrites it)."""
+        at_diag, at_ij, at_ji, A, _ = self._ensure_layout(n, i, j)
         # spring blocks are symmetric (K_ij = K_ji, damping weight x I), so (j, i) uses them too
-        data = np.concatenate([diag, off, off])[order]
-        return sp.bsr_matrix((data, indices, indptr), shape=(3 * n, 3 * n))
+        A.data[at_diag] = diag
+        A.data[at_ij] = off
+        A.data[at_ji] = off
+        return A
+
+
+def row_split(A: sp.bsr_matrix, parts: int):
+    """A LinearOperator for A whose products run in ``parts`` threads, one band of block
+    rows each (scipy's sparse kernels release the GIL; memory bound, ~1.4x on 2 cores)."""
+    nb = A.shape[0] // 3
+    cuts = [nb * k // parts for k in range(parts + 1)]
+    bands = [sp.bsr_matrix((A.data[A.indptr[a]:A.indptr[b]], A.indices[A.indptr[a]:A.indptr[b]],
+                            A.indptr[a:b + 1] - A.indptr[a]), shape=(3 * (b - a), A.shape[1]))
+             for a, b in zip(cuts, cuts[1:])]
+    pool = _pool(parts)
+
+    def matvec(x):
+        x = np.ravel(x)
+        futures = [pool.submit(band.dot, x) for band in bands[1:]]
+        return np.concatenate([bands[0] @ x] + [f.result() for f in futures])
+    return spla.LinearOperator(A.shape, matvec=matvec, dtype=float)
+
+
+_POOLS: dict = {}
+
+
+def _pool(workers: int):
+    from concurrent.futures import ThreadPoolExecutor
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(workers - 1, thread_name_prefix="foamsim-spmv")
+    return _POOLS[workers]
 
 
 @dataclass
@@ -76,7 +129,11 @@ def solve(A: sp.spmatrix, b: np.ndarray, x0: np.ndarray, method: str, rtol: floa
         def tick(_):
             count[0] += 1
 
-        x, _info = spla.cg(A, b, x0=x0, rtol=rtol, atol=0.0, maxiter=max_iter,
+        op = A
+        threads = min(os.cpu_count() or 1, 4)
+        if threads > 1 and A.shape[0] >= 3 * THREADED_MIN_BUBBLES and sp.isspmatrix_bsr(A):
+            op = row_split(A, threads)
+        x, _info = spla.cg(op, b, x0=x0, rtol=rtol, atol=0.0, maxiter=max_iter,
                            M=preconditioner(precond, diag_blocks), callback=tick)
         iterations, cg_ok = count[0], _info == 0
     residual = float(np.linalg.norm(b - A @ x)) / bnorm if bnorm > 0 else 0.0
