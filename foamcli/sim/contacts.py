@@ -276,13 +276,14 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None):
     flat = gn < 1e-12 * scale                         # k on the line through i and j
     dist = np.where(flat, np.where(s >= 0, np.inf, -np.inf), s / np.maximum(gn, 1e-300))
     killed = dist <= -rho[q]                          # this half-plane misses the disk
-    visible[np.unique(q[killed])] = False
+    visible[q[killed]] = False
     cuts = ~killed & (dist < rho[q]) & ~flat & visible[q]
     q, gu, dist = q[cuts], g[cuts] / gn[cuts, None], dist[cuts]
     # per pair, the cutting lines sorted from the deepest cut outwards, padded to one width
     order = np.lexsort((dist, q))
     q, gu, dist = q[order], gu[order], dist[order]
-    pairs, start, count = np.unique(q, return_index=True, return_counts=True)
+    start = np.flatnonzero(np.r_[True, q[1:] != q[:-1]]) if len(q) else np.zeros(0, int)
+    pairs, count = q[start], np.diff(np.r_[start, len(q)])
     width = int(count.max()) if len(count) else 0
     slot = np.arange(len(q)) - np.repeat(start, count)
     G = np.tile([1.0, 0.0], (len(pairs), width, 1))
@@ -298,10 +299,14 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None):
         # a face that holds a disk of radius sqrt(areas) rho is at least that share of its
         # disk: the exact area is needed only below
         seen = visible[pairs] & (depth < np.sqrt(areas) * rho_p)
+        # O(lines²) per face: batch faces with similar numbers of lines, not all padded
+        # to the most crowded one
         at = np.flatnonzero(seen)
+        at = at[np.argsort(count[at], kind="stable")]
         for lo in range(0, len(at), _CHUNK):
             idx = at[lo:lo + _CHUNK]
-            fraction[pairs[idx]] = _face_fraction(G[idx], S[idx], rho_p[idx], tol[idx])
+            wide = int(count[idx].max())
+            fraction[pairs[idx]] = _face_fraction(G[idx, :wide], S[idx, :wide], rho_p[idx], tol[idx])
         fraction[held] = 1.0
     return visible, fraction
 
@@ -317,7 +322,7 @@ def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray):
     cospherical (symmetric formations) qhull's triangulation can drop edges whose faces have
     zero area; that is why small systems use the overlap graph (POWER_MIN_BUBBLES).
     """
-    alive = np.unique(np.concatenate([i, j]))
+    alive = np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=len(r)))
     if len(alive) < 6:
         return None
     pts = p[alive]
@@ -326,30 +331,31 @@ def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray):
         hull = ConvexHull(lift, qhull_options="Qt Qbb Qc")
     except (QhullError, ValueError):
         return None
-    simplices = alive[hull.simplices[hull.equations[:, 3] < 0]]     # the lower hull
-    if len(simplices) == 0:
+    lower = hull.equations[:, 3] < 0                                 # the lower hull
+    if not lower.any():
         return None
+    # the triangles of the triangulation, each once: a lower simplex's face is kept unless
+    # the neighbour across it is a lower simplex with a smaller index (which keeps it)
+    low = np.flatnonzero(lower)
+    nbr = hull.neighbors[low]                                        # across from vertex v
+    keep = ~lower[nbr] | (low[:, None] < nbr)
+    s_idx, v_idx = np.nonzero(keep)
+    face_of = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+    tri = alive[hull.simplices[low[s_idx][:, None], face_of[v_idx]]]    # (f, 3)
+    # each triangle abc: edge ab has third c in its ring, ac has b, bc has a
+    e0 = tri[:, [0, 0, 1]].ravel()
+    e1 = tri[:, [1, 2, 2]].ravel()
+    third = tri[:, [2, 1, 0]].ravel()
     n = len(r)
-    a, b = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]).T
-    others = np.array([[2, 3], [1, 3], [1, 2], [0, 3], [0, 2], [0, 1]])
-    e0 = simplices[:, a].ravel()
-    e1 = simplices[:, b].ravel()
-    lo, hi = np.minimum(e0, e1), np.maximum(e0, e1)
-    ring = simplices[:, others.ravel()].reshape(len(simplices), 6, 2).reshape(-1, 2)
-    key = np.repeat(lo * n + hi, 2)
-    third = ring.ravel()
+    key = np.minimum(e0, e1) * n + np.maximum(e0, e1)
     pair_key = i * n + j                     # sorted (i, j) as the finder makes them
-    order = np.argsort(pair_key)
-    at = np.searchsorted(pair_key[order], key)
-    at = np.minimum(at, len(pair_key) - 1)
+    order = np.argsort(pair_key) if np.any(np.diff(pair_key) < 0) else np.arange(len(pair_key))
+    at = np.minimum(np.searchsorted(pair_key[order], key), len(pair_key) - 1)
     hit = pair_key[order][at] == key
     q = order[at[hit]]
     k = third[hit]
-    uniq = np.unique(q * n + k)
-    q, k = uniq // n, uniq % n
     adjacent = np.zeros(len(i), bool)
-    adjacent[q] = True
-    adjacent[np.isin(pair_key, lo * n + hi)] = True
+    adjacent[q] = True                       # every edge of a triangle has a third
     return q, k, adjacent
 
 
