@@ -44,6 +44,10 @@ SCENES = {
 }
 FULL_STEPS = [0.02, 0.01, 0.005, 0.0025, 0.00125]
 QUICK_STEPS = [0.01, 0.005, 0.0025]
+# smaller steps for backward Euler where it is still pre-asymptotic at FULL_STEPS: in the
+# cube show the frame's stiff modes (h·omega > 0.1) are damped away by the scheme itself,
+# so the error sits at the size of that ringing (~2e-5 radii) until h ~ 1e-4
+DEEP_STEPS = {"cube-show": [2.5e-4, 1e-4, 4e-5]}
 
 
 def _model(text: str, **sim):
@@ -186,7 +190,7 @@ def run_accuracy(quick: bool, echo=None) -> dict:
             runs.append(row)
 
         for integ in ("backward-euler", "thesis", "symplectic-euler"):
-            for h in steps:
+            for h in steps + (DEEP_STEPS.get(name, []) if integ == "backward-euler" and not quick else []):
                 add(integ, h, integrator=integ)
         for h in steps:
             add("backward-euler exact-jacobian", h, jacobian="exact")
@@ -196,7 +200,9 @@ def run_accuracy(quick: bool, echo=None) -> dict:
         for pc in ("none", "jacobi", "block-jacobi"):
             add(f"backward-euler preconditioner={pc}", mid, solver={"preconditioner": pc})
         add("backward-euler direct", mid, solver={"method": "direct"})
-        be = [r for r in runs if r["config"] == "backward-euler" and r.get("error")]
+        # the order from the three smallest steps (the asymptotic end)
+        be = sorted((r for r in runs if r["config"] == "backward-euler" and r.get("error")),
+                    key=lambda r: r["dt"])[:3]
         order = None
         if len(be) >= 2:
             order = float(np.polyfit(np.log([r["dt"] for r in be]), np.log([r["error"] for r in be]), 1)[0])

@@ -22,8 +22,9 @@ def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, 
     report = {"machine": machine_info(with_gl=ctx is not None), "quick": quick,
               "started": time.strftime("%Y-%m-%d %H:%M:%S")}
     if "timing" in sections:
-        from .timing import THESIS_HARDWARE, run_timing
+        from .timing import THESIS_HARDWARE, run_timing, settle_steps
         report["timing"] = {"thesis_hardware": THESIS_HARDWARE,
+                            "settle_steps": {n: settle_steps(n, quick) for n in (1000, 100_000)},
                             "rows": run_timing(quick, ctx, echo=log)}
     if "accuracy" in sections:
         from .accuracy import run_accuracy
@@ -67,13 +68,20 @@ def _table(header, rows) -> str:
     return "\n".join(out)
 
 
+def _settled(t) -> str:
+    steps = t.get("settle_steps", {})
+    few, many = steps.get(1000, steps.get("1000")), steps.get(100_000, steps.get("100000"))
+    return f"{few} ({many} at 100,000 bubbles)" if few != many else str(few)
+
+
 def timing_table(t) -> str:
-    header = ["bubbles", "sim steps/s", "thesis method steps/s", "speed-up", "draw fps",
+    header = ["bubbles", "sim steps/s", "at rest", "thesis method steps/s", "speed-up", "draw fps",
               "sim+draw fps", "thesis on/off (Cholesky)", "thesis on/off (GPU CG)"]
     rows = []
     for r in t["rows"]:
         th = lambda a, b: (f"{_fmt(r.get(a))} / {_fmt(r.get(b))}" if a in r else "–")   # noqa: E731
-        rows.append([r["bubbles"], r["sim_steps_per_s"], r.get("thesis_method_steps_per_s"),
+        rows.append([r["bubbles"], r["sim_steps_per_s"], r.get("sim_resting_steps_per_s"),
+                     r.get("thesis_method_steps_per_s"),
                      r.get("speedup_vs_thesis_method"), r.get("draw_fps"), r.get("sim_and_draw_fps"),
                      th("thesis_cholesky_on", "thesis_cholesky_off"),
                      th("thesis_gpu_cg_on", "thesis_gpu_cg_off")])
@@ -85,7 +93,8 @@ def accuracy_tables(a) -> str:
     for name, sc in a["scenes"].items():
         parts.append(f"**{name}** ({sc['bubbles']} bubbles, T = {sc['T']} s; reference: "
                      f"{sc['reference']}; contact set fixed: {sc['reference_contacts_fixed']}); "
-                     f"fitted order of backward Euler: {_fmt(sc['backward_euler_order'])}\n")
+                     f"fitted order of backward Euler (its three smallest steps): "
+                     f"{_fmt(sc['backward_euler_order'])}\n")
         parts.append(_table(["configuration", "dt", "outcome", "error (radii)", "run time s",
                              "CG iterations"],
                             [[r["config"], r["dt"], r["outcome"], r.get("error"), r.get("seconds"),
@@ -113,8 +122,13 @@ def markdown(report, figures=()) -> str:
     if "timing" in report:
         lines += ["## Timing", "",
                   "Frames per second in the thesis's form (model.md §6): the simulation alone "
-                  "(steps/s of a settled random foam, default contact rule and solver), the "
-                  "drawing alone (1280x720, MSAA, cube map, smoke) and both. The thesis's "
+                  "(steps/s of a random foam after "
+                  f"{_settled(report['timing'])} settling steps, default contact "
+                  "rule and solver; such a foam still creeps and rearranges here and there, so "
+                  "some contacts are decided again each step; \"at rest\": stepping one state "
+                  "again and again, every decision reused, the floor a foam at rest reaches), the "
+                  "drawing alone (1280x720, exact surfaces, cube map, smoke, walls computed per "
+                  "frame) and both. The thesis's "
                   f"figures were measured on {report['timing']['thesis_hardware']}. "
                   "\"thesis method\" is foamsim's re-implementation of the thesis's method "
                   "(dense 3n x 3n matrices, dense Cholesky, all-pairs contacts) on this machine.",
@@ -212,6 +226,9 @@ def plot(report, folder: str, relative_to: str | None):
         fig, ax = plt.subplots(figsize=(6, 4.2))
         ns = [r["bubbles"] for r in rows]
         ax.loglog(ns, [r["sim_steps_per_s"] for r in rows], "o-", label="foamsim simulation, steps/s")
+        pts = [(r["bubbles"], r["sim_resting_steps_per_s"]) for r in rows if "sim_resting_steps_per_s" in r]
+        if pts:
+            ax.loglog(*zip(*pts), "o:", label="the same foam at rest (contacts reused), steps/s")
         pts = [(r["bubbles"], r["thesis_method_steps_per_s"]) for r in rows if "thesis_method_steps_per_s" in r]
         if pts:
             ax.loglog(*zip(*pts), "s--", label="thesis method (dense Cholesky), steps/s")

@@ -1,7 +1,8 @@
 """Timing in the thesis's form (model.md §6): bubbles x drawing on / off -> frames per second.
 
-For each size: steps/s of the simulation alone (a settled random foam, the default
-contact rule and solver), frames/s of the drawing alone (1280x720, everything on), and
+For each size: steps/s of the simulation alone (a random foam after SETTLE_STEPS
+steps, which still creeps and rearranges here and there, the default contact rule and
+solver), the same for a foam at rest (every contact decision reused), frames/s of the drawing alone (1280x720, everything on), and
 frames/s of both, as the thesis's on/off columns; beside them the thesis's own figures
 and, up to the size that fits, a faithful re-implementation of the thesis's method
 (dense matrices, dense Cholesky, all-pairs contacts) run on this machine.
@@ -29,8 +30,9 @@ FULL_SIZES = [1, 5, 10, 15, 30, 50, 60, 100, 120, 150, 180, 1000, 10_000, 100_00
 QUICK_SIZES = [1, 5, 10, 30, 120]
 DRAW_LIMIT = 1000            # drawing is timed up to this many bubbles (default: exact surfaces)
 THESIS_METHOD_LIMIT = 600    # dense 3n x 3n Cholesky up to this size (n = 600: 1800² doubles)
-SETTLE_STEPS = 120
+SETTLE_STEPS = 200
 CACHE = os.path.join(os.path.expanduser("~"), ".cache", "foamsim", "bench")
+CACHE_VERSION = 2            # bump when the model changes what a settled foam is (2: fading springs)
 
 FOAM_SCENE = """
 name: bench foam {n}
@@ -48,7 +50,7 @@ def bench_model(n: int):
 
 def settled_state(model, n: int, steps: int, use_cache: bool) -> State:
     """A foam of n bubbles after ``steps`` steps (cached on disk: settling is not timed)."""
-    path = os.path.join(CACHE, f"settled-{n}-{steps}.npz")
+    path = os.path.join(CACHE, f"settled-v{CACHE_VERSION}-{n}-{steps}.npz")
     if use_cache and os.path.exists(path):
         z = np.load(path)
         if z["p"].shape == model.p0.shape:
@@ -61,6 +63,11 @@ def settled_state(model, n: int, steps: int, use_cache: bool) -> State:
         os.makedirs(CACHE, exist_ok=True)
         np.savez(path, p=state.p, v=state.v, t=state.t, step=state.step)
     return state
+
+
+def settle_steps(n: int, quick: bool) -> int:
+    """Steps a bench foam of n bubbles settles before it is timed (not timed themselves)."""
+    return 20 if quick else (SETTLE_STEPS if n <= 10_000 else 40)
 
 
 def _rate(fn, min_time: float, max_reps: int) -> float:
@@ -84,8 +91,7 @@ def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
         if echo:
             echo(f"  timing {n} bubbles ...")
         sc, model = bench_model(n)
-        settle = 20 if quick else (SETTLE_STEPS if n <= 10_000 else 40)
-        state = settled_state(model, n, settle if n > 1 else 0, use_cache=not quick)
+        state = settled_state(model, n, settle_steps(n, quick) if n > 1 else 0, use_cache=not quick)
         solver = FoamSolver(model)
         box = {"s": state}
 
@@ -94,6 +100,11 @@ def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
         steps_per_s = _rate(sim, min_time, 50 if n < 10_000 else 10)
         row = {"bubbles": n, "sim_steps_per_s": steps_per_s,
                "cg_iterations": solver.last.cg_iterations, "contacts": solver.last.contacts}
+        # the floor a foam at rest reaches: steps from one state, so every contact decision
+        # and the matrix layout are reused (what the settling foam still re-decides is the rest)
+        resting = FoamSolver(model)
+        row["sim_resting_steps_per_s"] = _rate(lambda: resting.step(state), min_time,
+                                               50 if n < 10_000 else 10)
         if n <= THESIS_METHOD_LIMIT:
             tbox = {"s": state}
 
