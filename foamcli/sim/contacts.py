@@ -3,7 +3,7 @@
 ``overlap``: every overlapping pair, the thesis's rule. ``walls`` (default): only the
 pairs that share a visible wall of the foam — adjacent cells of the power diagram
 restricted to the union of the spheres — except that a bubble with no visible wall at
-all keeps every overlap (see swallowed_keep_springs). A wall is visible when some part of its disk
+all keeps its compressed overlaps (see _SpringSet). A wall is visible when some part of its disk
 (the circle where the two spheres cross) is not cut away by the walls of a third
 bubble; this is decided exactly, as the feasibility of a disk intersected with
 half-planes, so it looks at the whole disk, not at one point of it.
@@ -53,6 +53,8 @@ class ContactFinder:
         self._vis_p = None
         self._vis_pairs = None
         self._weights = None
+        self._vis_source = None
+        self._springs_of = None
         self.list_builds = 0
         self.visibility_evaluations = 0
 
@@ -119,11 +121,14 @@ class ContactFinder:
         neighbourhood is unchanged. Every kept decision was made exactly, on positions
         within twice that distance of the present ones.
         """
-        i, j = self.overlapping(p, alive)
+        pairs = self.overlapping(p, alive)
+        i, j = pairs
         if self.rule == "overlap" or len(i) == 0:
             return i, j, np.ones(len(i))
         n = len(self.r)
-        key = i * n + j
+        # overlapping() hands back the very same arrays while the overlaps are unchanged
+        key = self._vis_pairs if pairs is self._vis_source else i * n + j
+        self._vis_source = pairs
         if self._vis_pairs is None:
             weight = face_weights(p, self.r, i, j)
             self._vis_p = p.copy()
@@ -132,9 +137,8 @@ class ContactFinder:
             tau = REUSE_DISTANCE * float(self.r.min())
             dirty = np.sum((p - self._vis_p) ** 2, axis=1) > tau * tau
             old_key, old_weight = self._vis_pairs, self._weights
-            same = np.array_equal(key, old_key)
-            if same:
-                weight, new = old_weight.copy(), np.zeros(len(key), bool)
+            if key is old_key or np.array_equal(key, old_key):
+                weight, new = old_weight, np.zeros(len(key), bool)
             else:
                 at = np.minimum(np.searchsorted(old_key, key), len(old_key) - 1)
                 found = old_key[at] == key if len(old_key) else np.zeros(len(key), bool)
@@ -148,17 +152,20 @@ class ContactFinder:
                 near_dirty = adj @ dirty.astype(np.int8) > 0
                 need = dirty[i] | dirty[j] | (near_dirty[i] & near_dirty[j]) | new
                 if need.any():
+                    weight = weight.copy()
                     weight[need] = face_weights(p, self.r, i, j, subset=np.flatnonzero(need), adj=adj)
                     self.visibility_evaluations += 1
                 self._vis_p[dirty] = p[dirty]
+        if weight is not self._weights or key is not self._vis_pairs or self._springs_of is None:
+            self._springs_of = _SpringSet(p, self.r, i, j, weight)
         self._vis_pairs, self._weights = key, weight
-        w = swallowed_keep_springs(p, self.r, i, j, weight)
-        keep = w > 0.0
-        return i[keep], j[keep], w[keep]
+        return self._springs_of.at(p)
 
 
-def swallowed_keep_springs(p, r, i: np.ndarray, j: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """The walls rule's weights, plus pushing springs for a bubble with no full wall, (m,).
+class _SpringSet:
+    """The springs of one set of wall weights: those with weight > 0, and pushing springs
+    for bubbles without a full wall. Built when the weights change; ``at(p)`` then only
+    checks which of the latter are compressed.
 
     A small bubble among larger ones can have its whole cell cut away (its power cell
     empty): with no wall it would have no spring, stay where it is and vanish inside the
@@ -168,20 +175,41 @@ def swallowed_keep_springs(p, r, i: np.ndarray, j: np.ndarray, weight: np.ndarra
     So that nothing switches, they fade out as the bubble's strongest wall fades in:
     a compressed overlap weighs at least 1 - (the largest wall weight of its weaker bubble).
     """
-    from .formations import rest_length
-    n = len(r)
+
+    def __init__(self, p, r, i, j, weight):
+        from .formations import rest_length
+        self.r = r
+        strongest = _strongest_wall(len(r), i, j, weight)
+        weak = np.flatnonzero(np.minimum(strongest[i], strongest[j]) < 1.0)
+        self.fade = 1.0 - np.minimum(strongest[i[weak]], strongest[j[weak]])
+        self.weak, self.wi, self.wj = weak, i[weak], j[weak]
+        self.rest2 = rest_length(r[self.wi], r[self.wj]) ** 2
+        self.weight_weak = weight[weak]
+        self.i, self.j = i, j
+        self.weight = weight.copy()
+        self.mask = weight > 0.0
+        self._near = None
+        self._out = None
+
+    def at(self, p):
+        """(i, j, weights) of the springs at positions p, sorted like the pairs."""
+        near = np.sum((p[self.wj] - p[self.wi]) ** 2, axis=1) < self.rest2
+        if self._out is None or not np.array_equal(near, self._near):
+            w_weak = np.maximum(self.weight_weak, np.where(near, self.fade, 0.0))
+            self.weight[self.weak] = w_weak
+            self.mask[self.weak] = w_weak > 0.0
+            self._near = near
+            self._out = (self.i[self.mask], self.j[self.mask], self.weight[self.mask])
+        return self._out
+
+
+def _strongest_wall(n: int, i, j, weight) -> np.ndarray:
+    """The largest wall weight of each bubble, (n,)."""
     strongest = np.zeros(n)
     on = np.flatnonzero(weight > 0.0)
     np.maximum.at(strongest, i[on], weight[on])
     np.maximum.at(strongest, j[on], weight[on])
-    weak = np.flatnonzero(np.minimum(strongest[i], strongest[j]) < 1.0)
-    if not len(weak):
-        return weight
-    a, b = i[weak], j[weak]
-    near = np.sum((p[b] - p[a]) ** 2, axis=1) < rest_length(r[a], r[b]) ** 2
-    out = weight.copy()
-    out[weak] = np.maximum(weight[weak], np.where(near, 1.0 - np.minimum(strongest[a], strongest[b]), 0.0))
-    return out
+    return strongest
 
 
 def _adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:

@@ -75,12 +75,31 @@ def row_split(A: sp.bsr_matrix, parts: int):
                             A.indptr[a:b + 1] - A.indptr[a]), shape=(3 * (b - a), A.shape[1]))
              for a, b in zip(cuts, cuts[1:])]
     pool = _pool(parts)
+    out = np.empty(A.shape[0])
+    slices = [slice(3 * a, 3 * b) for a, b in zip(cuts, cuts[1:])]
 
     def matvec(x):
         x = np.ravel(x)
-        futures = [pool.submit(band.dot, x) for band in bands[1:]]
-        return np.concatenate([bands[0] @ x] + [f.result() for f in futures])
+        futures = [pool.submit(_band_product, band, x, out[sl]) for band, sl in zip(bands[1:], slices[1:])]
+        _band_product(bands[0], x, out[slices[0]])
+        for f in futures:
+            f.result()
+        return out.copy()
     return spla.LinearOperator(A.shape, matvec=matvec, dtype=float)
+
+
+def _band_product(band: sp.bsr_matrix, x: np.ndarray, into: np.ndarray) -> None:
+    """into = band @ x, written in place: scipy's kernel accumulates into a given array,
+    and a fresh 2.4 MB result each product (100k bubbles) cost more in page faults than
+    a tenth of the product itself. Falls back to the public product."""
+    try:
+        from scipy.sparse._sparsetools import bsr_matvec
+    except ImportError:                                # a future scipy may move it
+        into[:] = band @ x
+        return
+    into[:] = 0.0
+    rows, cols = band.shape
+    bsr_matvec(rows // 3, cols // 3, 3, 3, band.indptr, band.indices, band.data.ravel(), x, into)
 
 
 _POOLS: dict = {}
