@@ -69,7 +69,8 @@ def run_doctor(echo) -> bool:
         echo(f"     hint: {gl['hint']}")
     else:
         echo(f"  ok OpenGL (EGL)   {gl['renderer']} | {gl['version']}")
-        echo(f"     max texture {gl['max_texture_size']}, max samples {gl['max_samples']}")
+        echo(f"     max texture {gl['max_texture_size']}, max samples {gl['max_samples']}, "
+             f"walls in {gl['wall_storage']}")
         if gl["software"]:
             echo("     note: rendering is in software (Mesa llvmpipe): correct but slower than a GPU")
     ff = ffmpeg_report()

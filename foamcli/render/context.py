@@ -59,4 +59,12 @@ def describe(ctx) -> dict:
             "software": any(s in renderer.lower() for s in ("llvmpipe", "softpipe", "swrast")),
             "max_texture_size": int(info.get("GL_MAX_TEXTURE_SIZE", 0)),
             "max_renderbuffer_size": int(info.get("GL_MAX_RENDERBUFFER_SIZE", 0)),
-            "max_samples": int(ctx.max_samples)}
+            "max_samples": int(ctx.max_samples),
+            # how the renderer hands walls to the shaders (walls.glsl)
+            "wall_storage": "storage buffers" if storage_buffers_usable(ctx) else "textures (GL < 4.3)"}
+
+
+def storage_buffers_usable(ctx) -> bool:
+    """Whether the shaders can read walls from storage buffers (walls.glsl, WALL_BUFFER):
+    GL 4.3 and storage blocks in the vertex stage too (the mesh path reads walls there)."""
+    return ctx.version_code >= 430 and int(ctx.info.get("GL_MAX_VERTEX_SHADER_STORAGE_BLOCKS", 0)) >= 2

@@ -16,6 +16,7 @@ import os
 import numpy as np
 
 from ..resources import resource_dir
+from .context import storage_buffers_usable
 from .camera import view_projection
 from .mesh import icosphere, level_for
 
@@ -39,11 +40,6 @@ def shader_source(name: str, defines: dict[str, object], include_common: bool) -
     if include_common:
         head += read("common.glsl")
     return head + read(name)
-
-
-def storage_buffers_usable(ctx) -> bool:
-    """Whether the shaders can read walls from storage buffers (walls.glsl, WALL_BUFFER)."""
-    return ctx.version_code >= 430 and int(ctx.info.get("GL_MAX_VERTEX_SHADER_STORAGE_BLOCKS", 0)) >= 2
 
 
 class Renderer:
