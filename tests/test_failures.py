@@ -210,7 +210,17 @@ def test_full_disk_leaves_nothing_under_the_final_name(small_scene, tmp_path, na
 
 
 # --- interruption ---------------------------------------------------------------------------
-LONG = SMALL.replace("steps: 60", "steps: 150")
+LONG = SMALL.replace("steps: 60", "steps: 600")       # 301 frames: a few seconds to render
+LONG_FRAMES = 301
+
+
+def _wait_until(ready, proc, timeout=60.0):
+    """Poll until ready() while proc still runs: the signal must land mid-render."""
+    end = time.monotonic() + timeout
+    while not ready():
+        assert proc.poll() is None, "the render finished before it could be interrupted"
+        assert time.monotonic() < end, "the render never got going"
+        time.sleep(0.02)
 
 
 def _render(args, cwd):
@@ -230,7 +240,7 @@ def reference_frames(tmp_path_factory):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_interrupted_png_render_resumes_byte_identical(reference_frames, tmp_path, sig):
     _, want = reference_frames
-    assert len(want) == 76
+    assert len(want) == LONG_FRAMES
     scene = tmp_path / "long.yaml"
     scene.write_text(LONG)
     rng = random.Random(int(sig))
@@ -238,15 +248,20 @@ def test_interrupted_png_render_resumes_byte_identical(reference_frames, tmp_pat
         out = tmp_path / f"case{case}"
         out.mkdir()
         proc = _render([scene, "-o", out / "f_###.png"], tmp_path)
-        time.sleep(rng.uniform(1.5, 4.0))
+        # some frames written, then a random moment while later ones are drawn and saved
+        _wait_until(lambda: len(os.listdir(out)) >= 5, proc)
+        time.sleep(rng.uniform(0.0, 0.3))
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=120)
         finals = [f for f in os.listdir(out) if ".part-" not in f]
+        assert 5 <= len(finals) < LONG_FRAMES, "the signal did not land mid-render"
         for f in finals:                          # nothing truncated under a final name
             assert (out / f).read_bytes() == want[f]
         if sig != signal.SIGKILL:
-            assert proc.returncode in (130, 0), err
+            assert proc.returncode == 130, err
             assert not [f for f in os.listdir(out) if ".part-" in f]    # cleaned up
+        else:
+            assert proc.returncode == -signal.SIGKILL
         res = foamsim("render", scene, "-o", out / "f_###.png", "--skip-existing")
         assert res.returncode == 0, res.stderr
         got = {f: (out / f).read_bytes() for f in os.listdir(out) if ".part-" not in f}
@@ -258,14 +273,18 @@ def test_interrupted_mp4_render_leaves_no_final_file(tmp_path, sig):
     scene = tmp_path / "long.yaml"
     scene.write_text(LONG)
     proc = _render([scene, "-o", tmp_path / "show.mp4"], tmp_path)
-    time.sleep(2.0)
+
+    def encoding():        # the temporary MP4 exists and ffmpeg has written into it
+        return any(".part-" in f and os.path.getsize(tmp_path / f) > 2000 for f in os.listdir(tmp_path))
+    _wait_until(encoding, proc)
     proc.send_signal(sig)
     proc.communicate(timeout=120)
-    if proc.returncode != 0:
-        assert not os.path.exists(tmp_path / "show.mp4")
-    if sig == signal.SIGINT and proc.returncode != 0:
+    assert not os.path.exists(tmp_path / "show.mp4")
+    if sig == signal.SIGINT:
         assert proc.returncode == 130
         assert not [f for f in os.listdir(tmp_path) if ".part-" in f]
+    else:
+        assert proc.returncode == -signal.SIGKILL
 
 
 # --- numerical faults -----------------------------------------------------------------------

@@ -139,6 +139,20 @@ def test_gif_and_png_sequence_with_frame_range(tmp_path):
     assert res.returncode == 2 and "frames 0-5" in res.stderr
 
 
+def test_a_frame_is_the_same_whichever_range_draws_it(tmp_path):
+    """A farm splits a render with --frames; the pieces must equal the whole, byte for byte
+    (the camera's near and far planes once came from the first frame drawn)."""
+    sc = write_scene(tmp_path, SMALL.format(steps=80))
+    assert foamsim("render", sc, "-o", tmp_path / "all" / "f_##.png").returncode == 0
+    for part in ("3-5", "6"):
+        res = foamsim("render", sc, "-o", tmp_path / part / "f_##.png", "--frames", part)
+        assert res.returncode == 0, res.stderr
+        for name in os.listdir(tmp_path / part):
+            assert (tmp_path / part / name).read_bytes() == (tmp_path / "all" / name).read_bytes(), name
+    # the frames differ from each other, so equality above is not trivial
+    assert (tmp_path / "all" / "f_03.png").read_bytes() != (tmp_path / "all" / "f_06.png").read_bytes()
+
+
 def test_rendering_twice_gives_identical_pngs(tmp_path):
     sc = write_scene(tmp_path, SMALL.format(steps=30))
     for name in ("one", "two"):

@@ -118,7 +118,7 @@ class RenderJob:
                                         walls=len(radii) > 1, wireframe=ren["wireframe"],
                                         surfaces=ren["surfaces"])
                     finder = ContactFinder(radii, "walls")
-                    extent = _extent(p, radii, cam["target"])
+                    extent = self._extent0            # set by _states: frame 0's, whatever is drawn
                     bar = Progress(f"rendering {os.path.basename(self.output)}", len(todo),
                                    enabled=progress)
                 walls = frame_walls(p, radii, smoky, alive, finder)
@@ -139,9 +139,15 @@ class RenderJob:
         return drawn
 
     def _states(self, frames: list[int]):
-        """Yield (positions, alive, t, radii, smoky) at each frame's time, in order."""
+        """Yield (positions, alive, t, radii, smoky) at each frame's time, in order.
+
+        Sets ``_extent0`` first, the size of the scene at its start: it fixes the camera's
+        near and far planes for every frame, so that a frame comes out the same whichever
+        range it is drawn in (``--frames``, ``--skip-existing``: a farm's split jobs)."""
+        target = self.scene.data["camera"]["target"]
         if self.trajectory is not None:
             tr = self.trajectory
+            self._extent0 = _extent(tr.positions[0], tr.radii, target)
             for f in frames:
                 k = int(np.argmin(np.abs(tr.t - f / self.fps)))
                 yield tr.positions[k], tr.alive[k], f / self.fps, tr.radii, tr.smoky
@@ -149,6 +155,7 @@ class RenderJob:
         from ..sim.model import build_model
         from ..sim.run import iter_states
         model = build_model(self.scene)
+        self._extent0 = _extent(model.p0, model.radii, target)
         dt = model.params.dt
         wanted = [(f, int(round(f / self.fps / dt))) for f in frames]
         k = 0
