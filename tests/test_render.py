@@ -38,6 +38,10 @@ def test_context_is_real_egl(gl):
     info = describe(gl)
     assert info["version"] and info["renderer"]
     assert gl.error == "GL_NO_ERROR"
+    # Mesa's llvmpipe (every machine here, and CI) has GL 4.5: the wall-buffer tests below
+    # skip only on a GL without storage buffers, never on the machines that run make test
+    if "llvmpipe" in info["renderer"]:
+        assert info["wall_storage"] == "storage buffers"
 
 
 def test_single_bubble_matches_reference(tmp_path):
@@ -58,6 +62,7 @@ WALL_STORES = [pytest.param(False, id="wall-textures"), pytest.param(True, id="w
 
 
 def need_wall_buffers(gl, wall_buffer):
+    # honest only off llvmpipe: test_context_is_real_egl fails if llvmpipe lacks them
     if wall_buffer and not storage_buffers_usable(gl):
         pytest.skip(f"this GL ({gl.info['GL_VERSION']}) has no storage buffers in the vertex stage")
 

@@ -157,7 +157,7 @@ class ContactFinder:
                     self.visibility_evaluations += 1
                 self._vis_p[dirty] = p[dirty]
         if weight is not self._weights or key is not self._vis_pairs or self._springs_of is None:
-            self._springs_of = _SpringSet(p, self.r, i, j, weight)
+            self._springs_of = _SpringSet(self.r, i, j, weight)
         self._vis_pairs, self._weights = key, weight
         return self._springs_of.at(p)
 
@@ -176,9 +176,8 @@ class _SpringSet:
     a compressed overlap weighs at least 1 - (the largest wall weight of its weaker bubble).
     """
 
-    def __init__(self, p, r, i, j, weight):
+    def __init__(self, r, i, j, weight):
         from .formations import rest_length
-        self.r = r
         strongest = _strongest_wall(len(r), i, j, weight)
         weak = np.flatnonzero(np.minimum(strongest[i], strongest[j]) < 1.0)
         self.fade = 1.0 - np.minimum(strongest[i[weak]], strongest[j[weak]])

@@ -16,6 +16,11 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 
+try:                               # scipy's private kernel (row_split); a later scipy may move it
+    from scipy.sparse._sparsetools import bsr_matvec as _bsr_matvec
+except ImportError:
+    _bsr_matvec = None
+
 THREADED_MIN_BUBBLES = 20_000     # from this size CG's products run in several threads
 
 
@@ -25,11 +30,17 @@ class BlockAssembler:
     def __init__(self):
         self._pairs = None
         self._layout = None
+        self._seen = None
         self.layouts = 0          # how often the block layout had to be sorted anew
 
     def _ensure_layout(self, n: int, i: np.ndarray, j: np.ndarray):
+        # spring_sums and assemble ask for the same pairs each step, and the contact finder
+        # hands back the same arrays while its springs are unchanged: check identity first
+        if self._seen is not None and self._seen[0] is i and self._seen[1] is j and self._pairs[0] == n:
+            return self._layout
         if (self._pairs is not None and self._pairs[0] == n and np.array_equal(self._pairs[1], i)
                 and np.array_equal(self._pairs[2], j)):
+            self._seen = (i, j)
             return self._layout
         m = len(i)
         rows = np.concatenate([np.arange(n), i, j])
@@ -46,6 +57,7 @@ class BlockAssembler:
                              shape=(n, m))
         self._layout = (where[:n], where[n:n + m], where[n + m:], A, ends)
         self._pairs = (n, i.copy(), j.copy())
+        self._seen = (i, j)
         self.layouts += 1
         return self._layout
 
@@ -68,7 +80,8 @@ class BlockAssembler:
 
 def row_split(A: sp.bsr_matrix, parts: int):
     """A LinearOperator for A whose products run in ``parts`` threads, one band of block
-    rows each (scipy's sparse kernels release the GIL; memory bound, ~1.4x on 2 cores)."""
+    rows each (scipy's sparse kernels release the GIL; memory bound: 26.5 -> 13-16 ms a
+    product on 2 cores for the 100k bench foam's matrix)."""
     nb = A.shape[0] // 3
     cuts = [nb * k // parts for k in range(parts + 1)]
     bands = [sp.bsr_matrix((A.data[A.indptr[a]:A.indptr[b]], A.indices[A.indptr[a]:A.indptr[b]],
@@ -92,14 +105,12 @@ def _band_product(band: sp.bsr_matrix, x: np.ndarray, into: np.ndarray) -> None:
     """into = band @ x, written in place: scipy's kernel accumulates into a given array,
     and a fresh 2.4 MB result each product (100k bubbles) cost more in page faults than
     a tenth of the product itself. Falls back to the public product."""
-    try:
-        from scipy.sparse._sparsetools import bsr_matvec
-    except ImportError:                                # a future scipy may move it
+    if _bsr_matvec is None:
         into[:] = band @ x
         return
     into[:] = 0.0
     rows, cols = band.shape
-    bsr_matvec(rows // 3, cols // 3, 3, 3, band.indptr, band.indices, band.data.ravel(), x, into)
+    _bsr_matvec(rows // 3, cols // 3, 3, 3, band.indptr, band.indices, band.data.ravel(), x, into)
 
 
 _POOLS: dict = {}
