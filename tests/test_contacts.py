@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from foamcli import build_model, simulate
-from foamcli.sim.contacts import FACE_RAMP, ContactFinder, face_shares, face_weights, visible_walls
+from foamcli.sim.contacts import (FACE_RAMP, ContactFinder, _face_fraction, face_shares, face_weights,
+                                  visible_walls)
 from foamcli.walls import plane_basis, wall_planes
 from conftest import radius_of_gyration, scene
 
@@ -108,6 +109,37 @@ def test_face_shares_agree_with_dense_sampling(seed):
     # and a face has area exactly where the visible-wall test sees one (up to slivers)
     differ = (exact > 0) != visible_walls(p, r, i, j)
     assert np.all(exact[differ] < 1e-6)
+
+
+# One face of a settling 1,000-bubble foam (the wall's own coordinates): a sliver between
+# two deep cuts, with another line crossing the circle within 1e-7 of the sliver's corner.
+# Deciding which crossings start an arc with a tolerance once counted an arc twice here
+# (share 0.987 instead of 0.0055) and the spring jumped to full strength in one step.
+SLIVER_G = [[-0.770716988808993, -0.637177622928802], [0.14310015593013395, 0.9897082122387241],
+    [-0.06532228110545907, 0.9978642190153826], [-0.9705374718110944, 0.24095023513275354],
+    [-0.9655704873270786, -0.260141565311943], [-0.488340358701143, -0.8726532496150111],
+    [-0.5752904024681713, 0.8179492360947648], [-0.6569698718523829, -0.7539168306108199],
+    [-0.44872432037859433, -0.8936702324128116], [0.48765461339949573, 0.8730366418600015],
+    [0.9480593229708928, 0.31809357134021493], [-0.9988426910851621, 0.04809655357456857],
+    [-0.9653152597799055, 0.26108705298435125], [-0.736791198947816, 0.6761203510862839]]
+SLIVER_S = [-0.01841905095954375, 0.0009753975137336625, 0.010164729668000524, 0.019068848623742148,
+    0.020071894989222933, 0.021791362876608718, 0.024348717109542176, 0.026394315514944755,
+    0.027921449309459445, 0.029684327076607724, 0.029807015334501648, 0.03157968733278896,
+    0.032300362643442534, 0.03249133997565928]
+SLIVER_RHO = 0.032909035684413564
+
+
+def test_face_area_of_a_sliver_with_a_line_grazing_its_corner():
+    G, S = np.array(SLIVER_G), np.array(SLIVER_S)
+    exact = _face_fraction(G[None], S[None], np.array([SLIVER_RHO]), np.array([1.15e-7]))[0]
+    rng = np.random.default_rng(0)
+    samples = 400_000
+    rad = SLIVER_RHO * np.sqrt(rng.uniform(0, 1, samples))
+    ang = rng.uniform(0, 2 * np.pi, samples)
+    y = np.stack([rad * np.cos(ang), rad * np.sin(ang)], 1)
+    sampled = np.mean(np.all(y @ G.T <= S, axis=1))
+    assert 0.004 < sampled < 0.007                     # a sliver indeed
+    assert abs(exact - sampled) < 6e-4                 # ~5 standard errors of the sampling
 
 
 def test_spring_weights_fade_with_the_face_instead_of_switching():

@@ -426,15 +426,28 @@ def _disk_meets_halfplanes(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: n
     return result, depth
 
 
+def _covered_angle(start: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """Total angle covered by arcs [start, start + width] on a circle, (b,), for (b, w)
+    arcs of width in [0, 2π]: sorted by start, each arc adds what reaches past the
+    furthest end so far (an arc through angle 0 is split in two)."""
+    start = np.mod(start, 2.0 * np.pi)
+    end = start + width
+    lo = np.concatenate([start, np.zeros_like(start)], axis=1)
+    hi = np.concatenate([np.minimum(end, 2.0 * np.pi), np.maximum(end - 2.0 * np.pi, 0.0)], axis=1)
+    order = np.argsort(lo, axis=1)
+    lo, hi = np.take_along_axis(lo, order, 1), np.take_along_axis(hi, order, 1)
+    reach = np.maximum.accumulate(hi, axis=1)
+    before = np.concatenate([np.zeros((len(lo), 1)), reach[:, :-1]], axis=1)
+    return np.minimum(np.sum(np.maximum(hi - np.maximum(lo, before), 0.0), axis=1), 2.0 * np.pi)
+
+
 def _face_fraction(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: np.ndarray) -> np.ndarray:
     """Area of {|y| <= rho} ∩ {G_l·y <= S_l for all l} over the disk's area, (b,).
 
     Green's theorem on the region's boundary, A = ½ ∮ y·n ds: a piece of line l (where
     y·n = S_l) adds ½ S_l × its length, an arc of the circle ½ rho² × its angle. Line l's
-    piece is its chord clipped by the other lines (1-d intervals); the arcs run
-    counter-clockwise from where a line's cut-off cap ends to where the next one begins,
-    so their total angle is Σ ends - Σ starts over the crossings that no other line cuts
-    away, plus 2π if the arc through angle 0 wraps. G, S as in _disk_meets_halfplanes.
+    piece is its chord clipped by the other lines (1-d intervals); the arcs are the
+    circle less the union of the caps the lines cut off. G, S as in _disk_meets_halfplanes.
     """
     b, w, _ = G.shape
     S = np.where(np.isfinite(S), S, 4.0 * rho[:, None])
@@ -453,17 +466,11 @@ def _face_fraction(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: np.ndarra
     crosses = np.abs(S) < rho[:, None]
     length = np.where(crosses & ~parallel_out, np.maximum(hi - lo, 0.0), 0.0)
     area = 0.5 * np.sum(S * length, axis=1)
-    # the arcs: line l's cap spans angles phi_l ± alpha_l
+    # the arcs: what the caps leave of the circle, line l's cap spanning phi_l ± alpha_l
+    # (measured as a union of intervals: no tolerance decides which crossings count)
     phi = np.arctan2(G[..., 1], G[..., 0])
     alpha = np.arccos(np.clip(S / rho[:, None], -1.0, 1.0))
-    theta = np.zeros(b)
-    for sign in (1.0, -1.0):                        # +: an arc starts there, -: one ends
-        angle = phi + sign * alpha
-        y = rho[:, None, None] * np.stack([np.cos(angle), np.sin(angle)], -1)
-        slack = S[:, None, :] - _dots(y, G)
-        kept = crosses & ((slack >= -tol[:, None, None]) | ~other).all(axis=2)
-        theta -= sign * np.sum(np.where(kept, np.mod(angle, 2.0 * np.pi), 0.0), axis=1)
-    theta += 2.0 * np.pi * (rho[:, None] * G[..., 0] <= S + tol[:, None]).all(axis=1)
+    theta = 2.0 * np.pi - _covered_angle(phi - alpha, 2.0 * alpha)
     return np.clip((area + 0.5 * rho ** 2 * theta) / (np.pi * rho ** 2), 0.0, 1.0)
 
 
