@@ -275,3 +275,17 @@ def test_power_triangulation_and_overlap_graph_give_the_same_walls(seed):
     by_power = visible_walls(p, r, i, j, third="power")
     assert 0 < by_overlap.sum() < len(i)
     np.testing.assert_array_equal(by_power, by_overlap)
+
+
+def test_faces_of_some_pairs_are_those_of_the_whole_foam():
+    """The finder re-decides only the pairs near bubbles that moved; a subset large enough
+    to take the power triangulation must still triangulate the whole foam (a triangulation
+    of the subset's own bubbles misses cutters: spurious full-strength springs)."""
+    model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
+    p, r = model.p0, model.radii
+    i, j = brute_force_overlaps(p, r)
+    full = face_shares(p, r, i, j)
+    subset = np.arange(0, len(i), 3)                     # a third: the power-triangulation path
+    part = face_shares(p, r, i, j, subset=subset)
+    assert 0 < np.count_nonzero(full[subset] < 1.0)      # some of them are cut
+    np.testing.assert_allclose(part, full[subset], rtol=0, atol=1e-12)

@@ -269,6 +269,8 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None):
     n_b = len(r)
     if adj is None:
         adj = _adjacency(i, j, n_b)
+    # the triangulation is of every bubble in a contact, whichever pairs are asked about
+    in_contact = np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=n_b))
     if subset is not None:
         i, j = i[subset], j[subset]
     m = len(i)
@@ -283,7 +285,7 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None):
     use_power = third == "power" or (third == "auto" and n_b >= POWER_MIN_BUBBLES and (
         subset is None or len(subset) >= POWER_MIN_FRACTION * adj.nnz / 2))
     if use_power:
-        triples = power_triples(p, r, i, j)
+        triples = power_triples(p, r, i, j, in_contact)
         if triples is not None:
             q, k, adjacent = triples
             visible[~adjacent] = False        # no face in the power diagram at all
@@ -338,18 +340,23 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None):
     return visible, fraction
 
 
-def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray):
+def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
+                  points: np.ndarray | None = None):
     """Third bubbles that bound each pair's face, from the regular triangulation.
 
     The power diagram's dual is the lower convex hull of the lifted points
     (p, |p|² - r²) (qhull, in 4-d). A pair (i, j) has a face only if it is an edge of it,
     and its face is bounded by the ring of bubbles around that edge, so only those can
-    cut its disk. Returns (pair index q, third bubble k, adjacent (m,) bool), or None
+    cut its disk. ``points``: the bubbles to triangulate (default: those of the pairs);
+    it must hold every bubble that can cut the pairs' walls, so asking about a few pairs
+    still needs the whole foam's triangulation. Returns (pair index q, third bubble k,
+    adjacent (m,) bool), or None
     when qhull cannot triangulate (too few or degenerate points). Where points are exactly
     cospherical (symmetric formations) qhull's triangulation can drop edges whose faces have
     zero area; that is why small systems use the overlap graph (POWER_MIN_BUBBLES).
     """
-    alive = np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=len(r)))
+    alive = (np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=len(r)))
+             if points is None else points)
     if len(alive) < 6:
         return None
     pts = p[alive]
