@@ -162,13 +162,17 @@ def test_spring_weights_fade_with_the_face_instead_of_switching():
     assert np.max(np.abs(np.diff(shares[100:]))) < 2e-3              # the face shrinks smoothly
     assert np.max(np.abs(np.diff(weights))) < 0.1                    # and so does the weight
     assert np.count_nonzero((weights > 0.01) & (weights < 0.99)) > 50
-    assert np.all(weights[shares >= FACE_RAMP] == 1.0)              # full springs on real faces
+    # full springs on real faces: area from FACE_RAMP x π r_min² on (the disk is 3/4 of that)
+    rho2 = wall_planes(base, r, i[:1], j[:1])[2][0]
+    area = shares * rho2 / 0.05 ** 2
+    assert np.all(weights[area >= FACE_RAMP] == 1.0) and np.all(weights[area < FACE_RAMP] < 1.0)
 
 
-def test_grown_foam_settles_instead_of_flickering():
+def test_grown_foam_comes_to_rest():
     """A switched spring has no equilibrium at its switch: under the visible-wall test alone
-    a random foam kept ~800 spring changes per 25 steps forever. With fading weights the
-    contact set comes to rest."""
+    a random foam kept ~800 spring changes per 25 steps forever. With springs that fade
+    with their faces it comes to rest: nothing moves, no spring changes, and the finder
+    stops deciding walls again (every decision is reused: the fast step of a settled foam)."""
     model = build_model(scene("""
         simulation: {gravity: false, stiffness: 50, damping: {viscous: 0.5, laplacian: 0.5}}
         foam: [{count: 300, radius: [0.04, 0.06], seed: 5}]
@@ -177,15 +181,40 @@ def test_grown_foam_settles_instead_of_flickering():
     from foamcli.sim.model import initial_state
     state, solver = initial_state(model), FoamSolver(model)
     sets, moves = [], []
-    for step in range(350):
+    for step in range(850):
         before = state.p
         state = solver.step(state)
-        if step >= 300:
+        if step == 800:
+            evaluations = solver.finder.visibility_evaluations
+        if step >= 800:
             sets.append(set(zip(*(a.tolist() for a in solver.pairs))))
-            moves.append(np.median(np.linalg.norm(state.p - before, axis=1) / model.radii))
+            moves.append(np.max(np.linalg.norm(state.p - before, axis=1) / model.radii))
     changes = sum(len(a ^ b) for a, b in zip(sets, sets[1:]))
-    assert changes < 100, f"{changes} spring changes in 50 steps"
-    assert np.median(moves) < 1e-3
+    assert changes == 0, f"{changes} spring changes in 50 steps"
+    assert max(moves) < 1e-7, f"still moving {max(moves):.1e} radii a step"
+    assert solver.finder.visibility_evaluations == evaluations
+    packed = packed_radius_of_gyration(model.radii)                          # and not collapsed
+    assert 0.85 * packed < radius_of_gyration(state.p) < 1.25 * packed
+
+
+def test_a_bubble_with_no_wall_is_squeezed_back_out():
+    """A small bubble between two large ones: both its walls are cut away (no face, no
+    face spring). The squeeze rule's pushing springs move it out until it has faces."""
+    sc = scene("""
+        simulation: {gravity: false, steps: 300, stiffness: 50, damping: {viscous: 0.5, laplacian: 0.5}}
+        bubbles:
+          - {position: [-0.05, 0, 0], radius: 0.06}
+          - {position: [0.05, 0, 0], radius: 0.06}
+          - {position: [0, 0.005, 0], radius: 0.02}
+    """)
+    model = build_model(sc)
+    r = model.radii
+    i, j = brute_force_overlaps(model.p0, r)
+    assert list(face_weights(model.p0, r, i, j)) == [1.0, 0.0, 0.0]            # walls cut away
+    end = simulate(sc).positions[-1]
+    i, j = brute_force_overlaps(end, r)
+    assert end[2, 1] > 0.025                                                  # pushed out
+    assert np.all(face_weights(end, r, i, j) == 1.0)                          # with its faces
 
 
 def test_wall_behind_a_neighbour_is_hidden():

@@ -2,8 +2,9 @@
 
 ``overlap``: every overlapping pair, the thesis's rule. ``walls`` (default): only the
 pairs that share a visible wall of the foam — adjacent cells of the power diagram
-restricted to the union of the spheres — except that a bubble with no visible wall at
-all keeps its compressed overlaps (see _SpringSet). A wall is visible when some part of its disk
+restricted to the union of the spheres — and any overlapping pair squeezed well below
+its rest length, so that a bubble whose walls are all cut away is pushed back out
+(_SpringSet). A wall is visible when some part of its disk
 (the circle where the two spheres cross) is not cut away by the walls of a third
 bubble; this is decided exactly, as the feasibility of a disk intersected with
 half-planes, so it looks at the whole disk, not at one point of it.
@@ -11,8 +12,8 @@ half-planes, so it looks at the whole disk, not at one point of it.
 A spring that switches on and off with its wall has no equilibrium at the switch (a
 compressed pair pushes itself apart until its face vanishes, then drifts back: it
 flickered every step and a random foam never settled). So each spring is weighted by
-its face: the exact share of the disk that is face (face_shares), ramped smoothly to
-full strength at FACE_RAMP of the disk, which nearly every real face exceeds.
+its face: the exact area of the face (face_shares), ramped smoothly to full strength
+at FACE_RAMP x π r_min², which nearly every real face exceeds (face_weights).
 
 Pairs are found with a cKDTree and kept in a Verlet neighbour list (candidate pairs
 within r_i + r_j + skin), rebuilt only when some bubble has moved by half the skin,
@@ -32,9 +33,10 @@ REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this
 _CHUNK = 4096                # pairs per vectorised visibility batch
 POWER_MIN_BUBBLES = 64       # below this, or for few pairs, third bubbles come from the overlap graph
 POWER_MIN_FRACTION = 0.2     # use the power triangulation when deciding this share of pairs or more
-FACE_RAMP = 0.02             # a spring's weight ramps up while its face grows to this share of its disk
+FACE_RAMP = 0.02             # a spring's weight ramps up while its face grows to this x π r_min²
 OVERLAP_MARGIN = 0.05        # x min radius: pairs this near touching are re-checked every step
-AREA_CERTAIN = 0.05          # face shares are computed exactly below this (> FACE_RAMP), else 1
+SQUEEZE = 0.2                # any overlap pushes in full once squeezed this x L below its rest length
+AREA_CERTAIN = 0.05          # faces are measured exactly below this x π r_min² (> FACE_RAMP)
 
 
 class ContactFinder:
@@ -163,52 +165,45 @@ class ContactFinder:
 
 
 class _SpringSet:
-    """The springs of one set of wall weights: those with weight > 0, and pushing springs
-    for bubbles without a full wall. Built when the weights change; ``at(p)`` then only
-    checks which of the latter are compressed.
+    """The springs of one set of face weights (built when those change); ``at(p)`` adds
+    the squeeze rule and gives the springs at positions p.
 
     A small bubble among larger ones can have its whole cell cut away (its power cell
     empty): with no wall it would have no spring, stay where it is and vanish inside the
-    foam. Such a bubble keeps springs to the bubbles it overlaps closer than their rest
-    length; they only push, back out towards the rest distance where its walls are visible
-    again. (Keeping its stretched overlaps too would pull the foam in and collapse it.)
-    So that nothing switches, they fade out as the bubble's strongest wall fades in:
-    a compressed overlap weighs at least 1 - (the largest wall weight of its weaker bubble).
+    foam. So every overlapping pair also pushes once it is squeezed well below its rest
+    length: w = 1 - (1 - w_face)(1 - w_squeeze), w_squeeze a smoothstep from 0 at l = L
+    to 1 at l = (1 - SQUEEZE) L. It depends on the pair alone and only pushes (keeping
+    stretched overlaps would pull the foam in and collapse it), and a spring on a real
+    face (w_face = 1) is unchanged.
     """
 
-    def __init__(self, r, i, j, weight):
+    def __init__(self, r, i, j, face):
         from .formations import rest_length
-        strongest = _strongest_wall(len(r), i, j, weight)
-        weak = np.flatnonzero(np.minimum(strongest[i], strongest[j]) < 1.0)
-        self.fade = 1.0 - np.minimum(strongest[i[weak]], strongest[j[weak]])
-        self.weak, self.wi, self.wj = weak, i[weak], j[weak]
-        self.rest2 = rest_length(r[self.wi], r[self.wj]) ** 2
-        self.weight_weak = weight[weak]
-        self.i, self.j = i, j
-        self.weight = weight.copy()
-        self.mask = weight > 0.0
-        self._near = None
-        self._out = None
+        self.i, self.j, self.face = i, j, face
+        self.rest = rest_length(r[i], r[j])
+        self.soft = np.flatnonzero(face < 1.0)                 # where squeezing can add
+        self._faces_only = None
+        self._mask = None
 
     def at(self, p):
         """(i, j, weights) of the springs at positions p, sorted like the pairs."""
-        near = np.sum((p[self.wj] - p[self.wi]) ** 2, axis=1) < self.rest2
-        if self._out is None or not np.array_equal(near, self._near):
-            w_weak = np.maximum(self.weight_weak, np.where(near, self.fade, 0.0))
-            self.weight[self.weak] = w_weak
-            self.mask[self.weak] = w_weak > 0.0
-            self._near = near
-            self._out = (self.i[self.mask], self.j[self.mask], self.weight[self.mask])
-        return self._out
-
-
-def _strongest_wall(n: int, i, j, weight) -> np.ndarray:
-    """The largest wall weight of each bubble, (n,)."""
-    strongest = np.zeros(n)
-    on = np.flatnonzero(weight > 0.0)
-    np.maximum.at(strongest, i[on], weight[on])
-    np.maximum.at(strongest, j[on], weight[on])
-    return strongest
+        s = self.soft
+        length = np.linalg.norm(p[self.j[s]] - p[self.i[s]], axis=1)
+        x = np.clip((self.rest[s] - length) / (SQUEEZE * self.rest[s]), 0.0, 1.0)
+        on = np.flatnonzero(x > 0.0)
+        if len(on) == 0:                     # the common case: nothing squeezed
+            if self._faces_only is None:
+                mask = self.face > 0.0
+                self._faces_only = (self.i[mask], self.j[mask], self.face[mask])
+            return self._faces_only
+        x, q = x[on], s[on]
+        weight = self.face.copy()
+        weight[q] = 1.0 - (1.0 - weight[q]) * (1.0 - x * x * (3.0 - 2.0 * x))
+        mask = weight > 0.0
+        if self._mask is None or not np.array_equal(mask, self._mask):
+            # the same pair arrays while the same springs exist (the assembler checks identity)
+            self._mask, self._pairs = mask, (self.i[mask], self.j[mask])
+        return self._pairs[0], self._pairs[1], weight[mask]
 
 
 def _adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:
@@ -225,16 +220,23 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
 
 def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
                  subset: np.ndarray | None = None, adj=None, third: str = "auto") -> np.ndarray:
-    """For overlapping pairs (i, j): the weight of their spring, (m,) in [0, 1].
+    """For overlapping pairs (i, j): the weight of their face's spring, (m,) in [0, 1].
 
-    0 for a hidden wall, 1 for a wall whose visible face is at least FACE_RAMP of its
-    disk, and a smooth ramp in between, so that a spring fades in and out with its face
-    instead of switching (a switched spring has no equilibrium at the switch: the pair
-    flickers on and off every step and the foam never settles).
+    A smooth ramp in the face's area a = A / (π min(r_i, r_j)²): 0 for a hidden wall,
+    1 from a = FACE_RAMP on, which nearly every real face exceeds, so that a spring fades
+    in and out with its face instead of switching (a switched spring has no equilibrium
+    at the switch: the pair flickers on and off every step and the foam never settles).
+    Measured against the smaller bubble rather than the wall's own disk, a spring also
+    fades in as two bubbles begin to touch (no jump in force at contact), and a small disk
+    that is cut does not make the weight steep. A pair where one sphere holds the other
+    weighs 1.
     """
     share = face_shares(p, r, i, j, subset, adj, third, exact_below=AREA_CERTAIN)
-    x = np.clip(share / FACE_RAMP, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)                                   # smoothstep
+    if subset is not None:
+        i, j = i[subset], j[subset]
+    _, _, rho2 = wall_planes(p, r, i, j)
+    x = np.clip(share * np.maximum(rho2, 0.0) / (FACE_RAMP * np.minimum(r[i], r[j]) ** 2), 0.0, 1.0)
+    return np.where(rho2 <= 0.0, 1.0, x * x * (3.0 - 2.0 * x))          # smoothstep
 
 
 def face_shares(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
@@ -243,8 +245,8 @@ def face_shares(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     """For overlapping pairs (i, j): the share of each wall's disk that is their face, (m,).
 
     0 for a hidden wall, 1 for a wall no third bubble cuts (or one sphere inside the other).
-    A face that provably holds at least ``exact_below`` of its disk may be given as 1:
-    the exact area is computed only where it could matter.
+    A face that provably has an area of at least ``exact_below`` x π min(r_i, r_j)² may
+    be given as 1: the exact area is computed only where it could matter.
     """
     return _faces(p, r, i, j, subset, adj, third, areas=exact_below)[1]
 
@@ -325,9 +327,9 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None):
     visible[held] = True
     if areas is not None:
         fraction[~visible] = 0.0
-        # a face that holds a disk of radius sqrt(areas) rho is at least that share of its
-        # disk: the exact area is needed only below
-        seen = visible[pairs] & (depth < np.sqrt(areas) * rho_p)
+        # a face that holds a disk of radius sqrt(areas) r_min has at least that area over
+        # π r_min²: the exact area is needed only below
+        seen = visible[pairs] & (depth < np.sqrt(areas) * np.minimum(r[i[pairs]], r[j[pairs]]))
         # O(lines²) per face: batch faces with similar numbers of lines, not all padded
         # to the most crowded one
         at = np.flatnonzero(seen)
