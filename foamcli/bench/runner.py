@@ -22,10 +22,8 @@ def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, 
     report = {"machine": machine_info(with_gl=ctx is not None), "quick": quick,
               "started": time.strftime("%Y-%m-%d %H:%M:%S")}
     if "timing" in sections:
-        from .timing import THESIS_HARDWARE, run_timing, settle_steps
-        report["timing"] = {"thesis_hardware": THESIS_HARDWARE,
-                            "settle_steps": {n: settle_steps(n, quick) for n in (1000, 100_000)},
-                            "rows": run_timing(quick, ctx, echo=log)}
+        from .timing import THESIS_HARDWARE, run_timing
+        report["timing"] = {"thesis_hardware": THESIS_HARDWARE, "rows": run_timing(quick, ctx, echo=log)}
     if "accuracy" in sections:
         from .accuracy import run_accuracy
         report["accuracy"] = run_accuracy(quick, echo=log)
@@ -68,19 +66,19 @@ def _table(header, rows) -> str:
     return "\n".join(out)
 
 
-def _settled(t) -> str:
-    steps = t.get("settle_steps", {})
-    few, many = steps.get(1000, steps.get("1000")), steps.get(100_000, steps.get("100000"))
-    return f"{few} ({many} at 100,000 bubbles)" if few != many else str(few)
+def _settled(r) -> str:
+    if "settle_steps" not in r or r["bubbles"] <= 1:
+        return "–"
+    return f"at rest after {r['settle_steps']}" if r["at_rest"] else f"{r['settle_steps']} steps, moving"
 
 
 def timing_table(t) -> str:
-    header = ["bubbles", "sim steps/s", "at rest", "thesis method steps/s", "speed-up", "draw fps",
+    header = ["bubbles", "foam", "sim steps/s", "one state again", "thesis method steps/s", "speed-up", "draw fps",
               "sim+draw fps", "thesis on/off (Cholesky)", "thesis on/off (GPU CG)"]
     rows = []
     for r in t["rows"]:
         th = lambda a, b: (f"{_fmt(r.get(a))} / {_fmt(r.get(b))}" if a in r else "–")   # noqa: E731
-        rows.append([r["bubbles"], r["sim_steps_per_s"], r.get("sim_resting_steps_per_s"),
+        rows.append([r["bubbles"], _settled(r), r["sim_steps_per_s"], r.get("sim_resting_steps_per_s"),
                      r.get("thesis_method_steps_per_s"),
                      r.get("speedup_vs_thesis_method"), r.get("draw_fps"), r.get("sim_and_draw_fps"),
                      th("thesis_cholesky_on", "thesis_cholesky_off"),
@@ -122,11 +120,11 @@ def markdown(report, figures=()) -> str:
     if "timing" in report:
         lines += ["## Timing", "",
                   "Frames per second in the thesis's form (model.md §6): the simulation alone "
-                  "(steps/s of a random foam after "
-                  f"{_settled(report['timing'])} settling steps, default contact "
-                  "rule and solver; such a foam still creeps and rearranges here and there, so "
-                  "some contacts are decided again each step; \"at rest\": stepping one state "
-                  "again and again, every decision reused, the floor a foam at rest reaches), the "
+                  "(steps/s of a random foam, default contact rule and solver, settled until no "
+                  "bubble moves 1e-8 radii in a step — \"foam\" says after how many steps; the "
+                  "100,000-bubble foam would take hours and is timed still moving; \"one state "
+                  "again\": stepping one state again and again, every decision reused, which is "
+                  "what any foam at rest costs), the "
                   "drawing alone (1280x720, exact surfaces, cube map, smoke, walls computed per "
                   "frame) and both. The thesis's "
                   f"figures were measured on {report['timing']['thesis_hardware']}. "

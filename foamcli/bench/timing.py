@@ -1,8 +1,10 @@
 """Timing in the thesis's form (model.md §6): bubbles x drawing on / off -> frames per second.
 
-For each size: steps/s of the simulation alone (a random foam after SETTLE_STEPS
-steps, which still creeps and rearranges here and there, the default contact rule and
-solver), the same for a foam at rest (every contact decision reused), frames/s of the drawing alone (1280x720, everything on), and
+For each size: steps/s of the simulation alone (a random foam settled until it is at
+rest, or for a fixed number of steps where that would take hours; the default contact
+rule and solver), the same stepping one state again and again (every contact decision
+reused: what any foam at rest costs), frames/s of the drawing alone (1280x720,
+everything on), and
 frames/s of both, as the thesis's on/off columns; beside them the thesis's own figures
 and, up to the size that fits, a faithful re-implementation of the thesis's method
 (dense matrices, dense Cholesky, all-pairs contacts) run on this machine.
@@ -30,9 +32,11 @@ FULL_SIZES = [1, 5, 10, 15, 30, 50, 60, 100, 120, 150, 180, 1000, 10_000, 100_00
 QUICK_SIZES = [1, 5, 10, 30, 120]
 DRAW_LIMIT = 1000            # drawing is timed up to this many bubbles (default: exact surfaces)
 THESIS_METHOD_LIMIT = 600    # dense 3n x 3n Cholesky up to this size (n = 600: 1800² doubles)
-SETTLE_STEPS = 200
+MAX_SETTLE_STEPS = 3000      # a foam up to 10,000 bubbles settles until at rest, at most this long
+SETTLE_STEPS_LARGE = 40      # steps a 100,000-bubble foam settles (~15 s each while it moves)
+REST_MOVE = 1e-8             # x radius: at rest when no bubble moved this far in a step
 CACHE = os.path.join(os.path.expanduser("~"), ".cache", "foamsim", "bench")
-CACHE_VERSION = 2            # bump when the model changes what a settled foam is (2: fading springs)
+CACHE_VERSION = 3            # bump when the model changes what a settled foam is (3: at rest)
 
 FOAM_SCENE = """
 name: bench foam {n}
@@ -48,26 +52,36 @@ def bench_model(n: int):
     return sc, build_model(sc)
 
 
-def settled_state(model, n: int, steps: int, use_cache: bool) -> State:
-    """A foam of n bubbles after ``steps`` steps (cached on disk: settling is not timed)."""
-    path = os.path.join(CACHE, f"settled-v{CACHE_VERSION}-{n}-{steps}.npz")
+def settled_state(model, n: int, max_steps: int, use_cache: bool):
+    """A foam of n bubbles stepped until it is at rest — no bubble moved REST_MOVE radii in
+    the last step — or for ``max_steps``: (state, steps taken, at rest). Cached on disk:
+    settling is not timed."""
+    path = os.path.join(CACHE, f"settled-v{CACHE_VERSION}-{n}-{max_steps}.npz")
     if use_cache and os.path.exists(path):
         z = np.load(path)
         if z["p"].shape == model.p0.shape:
-            return State(z["p"], z["v"], np.ones(n, bool), float(z["t"]), int(z["step"]))
+            state = State(z["p"], z["v"], np.ones(n, bool), float(z["t"]), int(z["step"]))
+            return state, int(z["step"]), bool(z["at_rest"])
     state = initial_state(model)
     solver = FoamSolver(model)
-    for _ in range(steps):
+    at_rest = False
+    while state.step < max_steps and not at_rest:
+        before = state.p
         state = solver.step(state)
+        at_rest = bool(np.all(np.linalg.norm(state.p - before, axis=1) < REST_MOVE * model.radii))
     if use_cache:
         os.makedirs(CACHE, exist_ok=True)
-        np.savez(path, p=state.p, v=state.v, t=state.t, step=state.step)
-    return state
+        np.savez(path, p=state.p, v=state.v, t=state.t, step=state.step, at_rest=at_rest)
+    return state, state.step, at_rest
 
 
 def settle_steps(n: int, quick: bool) -> int:
-    """Steps a bench foam of n bubbles settles before it is timed (not timed themselves)."""
-    return 20 if quick else (SETTLE_STEPS if n <= 10_000 else 40)
+    """The most steps a bench foam of n bubbles settles before it is timed (not timed
+    themselves): a 10,000-bubble foam comes to rest in ~1,000-1,500 steps; 100,000 would
+    take hours, so it is timed after SETTLE_STEPS_LARGE, still moving."""
+    if n <= 1:
+        return 0
+    return 20 if quick else (MAX_SETTLE_STEPS if n <= 10_000 else SETTLE_STEPS_LARGE)
 
 
 def _rate(fn, min_time: float, max_reps: int) -> float:
@@ -91,15 +105,16 @@ def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
         if echo:
             echo(f"  timing {n} bubbles ...")
         sc, model = bench_model(n)
-        state = settled_state(model, n, settle_steps(n, quick) if n > 1 else 0, use_cache=not quick)
+        state, settled_for, at_rest = settled_state(model, n, settle_steps(n, quick), use_cache=not quick)
         solver = FoamSolver(model)
         box = {"s": state}
 
         def sim():
             box["s"] = solver.step(box["s"])
         steps_per_s = _rate(sim, min_time, 50 if n < 10_000 else 10)
-        row = {"bubbles": n, "sim_steps_per_s": steps_per_s,
-               "cg_iterations": solver.last.cg_iterations, "contacts": solver.last.contacts}
+        row = {"bubbles": n, "sim_steps_per_s": steps_per_s, "settle_steps": settled_for,
+               "at_rest": at_rest, "cg_iterations": solver.last.cg_iterations,
+               "contacts": solver.last.contacts}
         # the floor a foam at rest reaches: steps from one state, so every contact decision
         # and the matrix layout are reused (what the settling foam still re-decides is the rest)
         resting = FoamSolver(model)

@@ -182,12 +182,25 @@ class _SpringSet:
         self.i, self.j, self.face = i, j, face
         self.rest = rest_length(r[i], r[j])
         self.soft = np.flatnonzero(face < 1.0)                 # where squeezing can add
+        self.margin = OVERLAP_MARGIN * float(r.min())
+        self._near_p = None
         self._faces_only = None
         self._mask = None
 
+    def _near(self, p):
+        """The soft pairs that may be squeezed: those within ``margin`` of their rest length,
+        found again only once some bubble has moved half of it (as overlapping() does)."""
+        if self._near_p is None or \
+                np.max(np.sum((p - self._near_p) ** 2, axis=1), initial=0.0) > (0.5 * self.margin) ** 2:
+            s = self.soft
+            length = np.linalg.norm(p[self.j[s]] - p[self.i[s]], axis=1)
+            self._near_soft = s[length < self.rest[s] + self.margin]
+            self._near_p = p.copy()
+        return self._near_soft
+
     def at(self, p):
         """(i, j, weights) of the springs at positions p, sorted like the pairs."""
-        s = self.soft
+        s = self._near(p)
         length = np.linalg.norm(p[self.j[s]] - p[self.i[s]], axis=1)
         x = np.clip((self.rest[s] - length) / (SQUEEZE * self.rest[s]), 0.0, 1.0)
         on = np.flatnonzero(x > 0.0)

@@ -52,6 +52,13 @@ class FoamSolver:
         self.last = StepReport(0, 0, 0.0)
         self.pairs = (np.zeros(0, int), np.zeros(0, int))
 
+    def _blocks(self, m: int) -> np.ndarray:
+        """A (m, 3, 3) scratch array, reused while the spring count stays: a fresh 50 MB
+        array each step (100k bubbles) costs its page faults again."""
+        if getattr(self, "_scratch", None) is None or len(self._scratch) != m:
+            self._scratch = np.empty((m, 3, 3))
+        return self._scratch
+
     # -- forces ----------------------------------------------------------------------
     def active_anchors(self, alive: np.ndarray, t: float):
         m = self.model
@@ -98,7 +105,9 @@ class FoamSolver:
         # K = a I + b n nᵀ without (m, 3, 3) temporaries: a 100k foam has 660k springs
         iso, along = springs.stiffness_parts(prm.stiffness, clamped=prm.jacobian == "clamped")
         w = laplacian_weights(i, j, deg) if len(i) else np.zeros(0)
-        off = (-h * h * along)[:, None, None] * (springs.n[:, :, None] * springs.n[:, None, :])
+        off = self._blocks(len(i))                       # -h² b n nᵀ, into a reused buffer
+        np.multiply(springs.n[:, :, None], springs.n[:, None, :], out=off)
+        off *= (-h * h * along)[:, None, None]
         off_iso = h * prm.c_lap * w + h * h * iso
         off.reshape(-1, 9)[:, ::4] -= off_iso[:, None]
         # h² Σ_j K_ij = -Σ_j off_ij - h c_lap Σ_j w_ij I

@@ -150,6 +150,7 @@ def solve(A: sp.spmatrix, b: np.ndarray, x0: np.ndarray, method: str, rtol: floa
           max_iter: int, precond: str, diag_blocks: np.ndarray):
     """Solve A x = b; returns x and SolveInfo (never raises on non-convergence)."""
     bnorm = float(np.linalg.norm(b))
+    op = A
     if method == "direct":
         x = spla.spsolve(A.tocsc(), b)
         iterations, cg_ok = 0, True
@@ -159,14 +160,13 @@ def solve(A: sp.spmatrix, b: np.ndarray, x0: np.ndarray, method: str, rtol: floa
         def tick(_):
             count[0] += 1
 
-        op = A
         threads = min(os.cpu_count() or 1, 4)
         if threads > 1 and A.shape[0] >= 3 * THREADED_MIN_BUBBLES and sp.isspmatrix_bsr(A):
             op = row_split(A, threads)
         x, _info = spla.cg(op, b, x0=x0, rtol=rtol, atol=0.0, maxiter=max_iter,
                            M=preconditioner(precond, diag_blocks), callback=tick)
         iterations, cg_ok = count[0], _info == 0
-    residual = float(np.linalg.norm(b - A @ x)) / bnorm if bnorm > 0 else 0.0
+    residual = float(np.linalg.norm(b - op @ x)) / bnorm if bnorm > 0 else 0.0
     # CG judges its own recurrence; a direct solve is judged by its true residual
     converged = bool(np.all(np.isfinite(x))) and cg_ok and (method == "cg" or residual < 1e-6)
     return x, SolveInfo(iterations, residual, converged)
