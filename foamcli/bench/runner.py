@@ -121,8 +121,8 @@ def markdown(report, figures=()) -> str:
         lines += ["## Timing", "",
                   "Frames per second in the thesis's form (model.md §6): the simulation alone "
                   "(steps/s of a random foam, default contact rule and solver, settled until no "
-                  "bubble moves 1e-8 radii in a step — \"foam\" says after how many steps; the "
-                  "100,000-bubble foam would take hours and is timed still moving; \"one state "
+                  "bubble moves 1e-8 radii in a step, at most 1,500 steps (40 for 100,000 "
+                  "bubbles, where it would take hours) — \"foam\" says which; \"one state "
                   "again\": stepping one state again and again, every decision reused, which is "
                   "what any foam at rest costs), the "
                   "drawing alone (1280x720, exact surfaces, cube map, smoke, walls computed per "

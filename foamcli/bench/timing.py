@@ -32,7 +32,7 @@ FULL_SIZES = [1, 5, 10, 15, 30, 50, 60, 100, 120, 150, 180, 1000, 10_000, 100_00
 QUICK_SIZES = [1, 5, 10, 30, 120]
 DRAW_LIMIT = 1000            # drawing is timed up to this many bubbles (default: exact surfaces)
 THESIS_METHOD_LIMIT = 600    # dense 3n x 3n Cholesky up to this size (n = 600: 1800² doubles)
-MAX_SETTLE_STEPS = 3000      # a foam up to 10,000 bubbles settles until at rest, at most this long
+MAX_SETTLE_STEPS = 1500      # a foam up to 10,000 bubbles settles until at rest, at most this long
 SETTLE_STEPS_LARGE = 40      # steps a 100,000-bubble foam settles (~15 s each while it moves)
 REST_MOVE = 1e-8             # x radius: at rest when no bubble moved this far in a step
 CACHE = os.path.join(os.path.expanduser("~"), ".cache", "foamsim", "bench")
@@ -77,8 +77,9 @@ def settled_state(model, n: int, max_steps: int, use_cache: bool):
 
 def settle_steps(n: int, quick: bool) -> int:
     """The most steps a bench foam of n bubbles settles before it is timed (not timed
-    themselves): a 10,000-bubble foam comes to rest in ~1,000-1,500 steps; 100,000 would
-    take hours, so it is timed after SETTLE_STEPS_LARGE, still moving."""
+    themselves): 1,000 bubbles come to rest in ~900 steps; 10,000 still rearrange here and
+    there after 1,500 (~20 minutes of settling), and 100,000 would take hours, so it is
+    timed after SETTLE_STEPS_LARGE, still moving."""
     if n <= 1:
         return 0
     return 20 if quick else (MAX_SETTLE_STEPS if n <= 10_000 else SETTLE_STEPS_LARGE)
