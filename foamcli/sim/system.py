@@ -71,11 +71,18 @@ class BlockAssembler:
         """The matrix, written into the cached layout (the returned matrix is reused:
         the next call overwrites it)."""
         at_diag, at_ij, at_ji, A, _ = self._ensure_layout(n, i, j)
-        # spring blocks are symmetric (K_ij = K_ji, damping weight x I), so (j, i) uses them too
-        A.data[at_diag] = diag
-        A.data[at_ij] = off
-        A.data[at_ji] = off
+        # spring blocks are symmetric (K_ij = K_ji, damping weight x I), so (j, i) uses them
+        # too. Each 3x3 block is moved as one 72-byte item: half the time of numpy's
+        # row-wise fancy assignment (~30 ms a step at 100k bubbles)
+        blocks = _as_items(A.data)
+        blocks[at_diag] = _as_items(np.ascontiguousarray(diag))
+        blocks[at_ij] = blocks[at_ji] = _as_items(np.ascontiguousarray(off))
         return A
+
+
+def _as_items(blocks: np.ndarray) -> np.ndarray:
+    """A view of contiguous (k, 3, 3) float64 blocks as k opaque 72-byte items."""
+    return blocks.reshape(len(blocks), 9).view(np.dtype((np.void, 72))).ravel()
 
 
 def row_split(A: sp.bsr_matrix, parts: int):
@@ -131,42 +138,79 @@ class SolveInfo:
 
 
 def preconditioner(kind: str, diag_blocks: np.ndarray):
-    """Jacobi (1/diagonal) or block-Jacobi (inverse 3x3 blocks) as a LinearOperator."""
-    n3 = 3 * len(diag_blocks)
+    """Jacobi (1/diagonal) or block-Jacobi (inverse 3x3 blocks): a function r -> M⁻¹ r
+    writing into a given array, or None."""
     if kind == "none":
         return None
     if kind == "jacobi":
         inv = 1.0 / np.einsum("bii->bi", diag_blocks).ravel()
-        return spla.LinearOperator((n3, n3), matvec=lambda x: inv * x.ravel(), dtype=float)
+        return lambda r, out: np.multiply(inv, r, out=out)
     if kind == "block-jacobi":
         inv_blocks = np.linalg.inv(diag_blocks)
-        return spla.LinearOperator(
-            (n3, n3), matvec=lambda x: np.einsum("bij,bj->bi", inv_blocks, x.reshape(-1, 3)).ravel(),
-            dtype=float)
+
+        def apply(r, out):
+            out[:] = np.einsum("bij,bj->bi", inv_blocks, r.reshape(-1, 3)).ravel()
+            return out
+        return apply
     raise ValueError(f"unknown preconditioner {kind!r}")
+
+
+def conjugate_gradients(matvec, b: np.ndarray, x0: np.ndarray, rtol: float, max_iter: int,
+                        precondition=None):
+    """Preconditioned conjugate gradients for a symmetric positive definite A, stopping at
+    ||r|| <= rtol ||b|| as scipy's cg does. Returns (x, iterations, ||r|| / ||b||, converged).
+
+    Written out rather than scipy.sparse.linalg.cg so that the residual it ends with is
+    known: checking it with one more product cost 2% of a 100k-bubble step.
+    """
+    from scipy.linalg.blas import daxpy, ddot
+    x = np.array(x0, dtype=float).ravel()
+    r = b - matvec(x)
+    bnorm = float(np.sqrt(ddot(b, b)))
+    if precondition is None:
+        z = r
+    else:
+        z = np.empty_like(r)
+        precondition(r, z)
+    p = z.copy()
+    rz = ddot(r, z)
+    for it in range(max_iter + 1):
+        rnorm = float(np.sqrt(ddot(r, r)))
+        if rnorm <= rtol * bnorm:
+            return x, it, rnorm / bnorm if bnorm > 0 else 0.0, True
+        if it == max_iter:
+            break
+        q = matvec(p)
+        pq = ddot(p, q)
+        if not pq > 0.0:                      # not positive definite, or NaN
+            break
+        alpha = rz / pq
+        daxpy(p, x, a=alpha)                  # x += alpha p
+        daxpy(q, r, a=-alpha)                 # r -= alpha q
+        if precondition is not None:
+            precondition(r, z)
+        rz_new = ddot(r, z)
+        p *= rz_new / rz                      # p = z + beta p
+        p += z
+        rz = rz_new
+    return x, it, rnorm / bnorm if bnorm > 0 else 0.0, False
 
 
 def solve(A: sp.spmatrix, b: np.ndarray, x0: np.ndarray, method: str, rtol: float,
           max_iter: int, precond: str, diag_blocks: np.ndarray):
-    """Solve A x = b; returns x and SolveInfo (never raises on non-convergence)."""
-    bnorm = float(np.linalg.norm(b))
-    op = A
+    """Solve A x = b; returns x and SolveInfo (never raises on non-convergence). CG's
+    residual is its own recurrence's; a direct solve's is computed, and judged."""
     if method == "direct":
         x = spla.spsolve(A.tocsc(), b)
-        iterations, cg_ok = 0, True
-    else:
-        count = [0]
-
-        def tick(_):
-            count[0] += 1
-
-        threads = min(os.cpu_count() or 1, 4)
-        if threads > 1 and A.shape[0] >= 3 * THREADED_MIN_BUBBLES and sp.isspmatrix_bsr(A):
-            op = row_split(A, threads)
-        x, _info = spla.cg(op, b, x0=x0, rtol=rtol, atol=0.0, maxiter=max_iter,
-                           M=preconditioner(precond, diag_blocks), callback=tick)
-        iterations, cg_ok = count[0], _info == 0
-    residual = float(np.linalg.norm(b - op @ x)) / bnorm if bnorm > 0 else 0.0
-    # CG judges its own recurrence; a direct solve is judged by its true residual
-    converged = bool(np.all(np.isfinite(x))) and cg_ok and (method == "cg" or residual < 1e-6)
+        bnorm = float(np.linalg.norm(b))
+        residual = float(np.linalg.norm(b - A @ x)) / bnorm if bnorm > 0 else 0.0
+        converged = bool(np.all(np.isfinite(x))) and residual < 1e-6
+        return x, SolveInfo(0, residual, converged)
+    op = A
+    threads = min(os.cpu_count() or 1, 4)
+    if threads > 1 and A.shape[0] >= 3 * THREADED_MIN_BUBBLES and sp.isspmatrix_bsr(A):
+        op = row_split(A, threads)
+    x, iterations, residual, converged = conjugate_gradients(
+        lambda v: op @ v, b, x0, rtol, max_iter, preconditioner(precond, diag_blocks))
+    converged = converged and bool(np.all(np.isfinite(x)))
     return x, SolveInfo(iterations, residual, converged)
