@@ -163,37 +163,44 @@ def conjugate_gradients(matvec, b: np.ndarray, x0: np.ndarray, rtol: float, max_
     Written out rather than scipy.sparse.linalg.cg so that the residual it ends with is
     known: checking it with one more product cost 2% of a 100k-bubble step.
     """
-    from scipy.linalg.blas import daxpy, ddot
+    # dot products and updates by numpy's own loops, not BLAS: OpenBLAS's threads keep
+    # spinning after each call and took the second core from the threaded products
+    dot = _dot
     x = np.array(x0, dtype=float).ravel()
     r = b - matvec(x)
-    bnorm = float(np.sqrt(ddot(b, b)))
+    bnorm = float(np.sqrt(dot(b, b)))
     if precondition is None:
         z = r
     else:
         z = np.empty_like(r)
         precondition(r, z)
     p = z.copy()
-    rz = ddot(r, z)
+    scaled = np.empty_like(r)
+    rz = dot(r, z)
     for it in range(max_iter + 1):
-        rnorm = float(np.sqrt(ddot(r, r)))
+        rnorm = float(np.sqrt(dot(r, r)))
         if rnorm <= rtol * bnorm:
             return x, it, rnorm / bnorm if bnorm > 0 else 0.0, True
         if it == max_iter:
             break
         q = matvec(p)
-        pq = ddot(p, q)
+        pq = dot(p, q)
         if not pq > 0.0:                      # not positive definite, or NaN
             break
         alpha = rz / pq
-        daxpy(p, x, a=alpha)                  # x += alpha p
-        daxpy(q, r, a=-alpha)                 # r -= alpha q
+        x += np.multiply(p, alpha, out=scaled)      # x += alpha p
+        r -= np.multiply(q, alpha, out=scaled)      # r -= alpha q
         if precondition is not None:
             precondition(r, z)
-        rz_new = ddot(r, z)
+        rz_new = dot(r, z)
         p *= rz_new / rz                      # p = z + beta p
         p += z
         rz = rz_new
     return x, it, rnorm / bnorm if bnorm > 0 else 0.0, False
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.einsum("i,i->", a, b))
 
 
 def solve(A: sp.spmatrix, b: np.ndarray, x0: np.ndarray, method: str, rtol: float,
