@@ -21,7 +21,7 @@ try:                               # scipy's private kernel (row_split); a later
 except ImportError:
     _bsr_matvec = None
 
-THREADED_MIN_BUBBLES = 20_000     # from this size CG's products run in several threads
+THREADED_MIN_BUBBLES = 5_000      # from this size CG's products run in several threads (10k at rest: 37 -> 33 ms a step)
 
 
 class BlockAssembler:
