@@ -51,11 +51,12 @@ class FoamSolver:
         self.matrix_builds = 0
         self.last = StepReport(0, 0, 0.0)
         self.pairs = (np.zeros(0, int), np.zeros(0, int))
+        self._scratch = None          # (m, 3, 3) spring blocks, see _blocks
 
     def _blocks(self, m: int) -> np.ndarray:
         """A (m, 3, 3) scratch array, reused while the spring count stays: a fresh 50 MB
         array each step (100k bubbles) costs its page faults again."""
-        if getattr(self, "_scratch", None) is None or len(self._scratch) != m:
+        if self._scratch is None or len(self._scratch) != m:
             self._scratch = np.empty((m, 3, 3))
         return self._scratch
 

@@ -87,8 +87,8 @@ def _as_items(blocks: np.ndarray) -> np.ndarray:
 
 def row_split(A: sp.bsr_matrix, parts: int):
     """A LinearOperator for A whose products run in ``parts`` threads, one band of block
-    rows each (scipy's sparse kernels release the GIL; memory bound: 26.5 -> 13-16 ms a
-    product on 2 cores for the 100k bench foam's matrix)."""
+    rows each (scipy's sparse kernels release the GIL; memory bound: 11 -> ~6 ms a product
+    on 2 cores for the 100k bench foam's matrix, when no BLAS threads spin beside it)."""
     nb = A.shape[0] // 3
     cuts = [nb * k // parts for k in range(parts + 1)]
     bands = [sp.bsr_matrix((A.data[A.indptr[a]:A.indptr[b]], A.indices[A.indptr[a]:A.indptr[b]],
@@ -133,7 +133,7 @@ def _pool(workers: int):
 @dataclass
 class SolveInfo:
     iterations: int
-    residual: float          # ||b - A x|| / ||b||
+    residual: float          # ||b - A x|| / ||b|| (for CG, its recurrence's residual)
     converged: bool
 
 
@@ -165,7 +165,7 @@ def conjugate_gradients(matvec, b: np.ndarray, x0: np.ndarray, rtol: float, max_
     """
     # dot products and updates by numpy's own loops, not BLAS: OpenBLAS's threads keep
     # spinning after each call and took the second core from the threaded products
-    dot = _dot
+    dot = _dot_product
     x = np.array(x0, dtype=float).ravel()
     r = b - matvec(x)
     bnorm = float(np.sqrt(dot(b, b)))
@@ -199,7 +199,7 @@ def conjugate_gradients(matvec, b: np.ndarray, x0: np.ndarray, rtol: float, max_
     return x, it, rnorm / bnorm if bnorm > 0 else 0.0, False
 
 
-def _dot(a: np.ndarray, b: np.ndarray) -> float:
+def _dot_product(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.einsum("i,i->", a, b))
 
 
