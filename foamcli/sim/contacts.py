@@ -23,16 +23,17 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.spatial import ConvexHull, QhullError, cKDTree
+from scipy.spatial import cKDTree
 
 from ..walls import plane_basis, wall_planes
+from .triangulation import RegularTriangulation
 
 SKIN = 0.3                   # Verlet skin, in units of the largest radius
 VISIBILITY_SLACK = 1e-6      # a wall is visible while cut away by less than this x (r_i + r_j)
 REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
 _CHUNK = 4096                # pairs per vectorised visibility batch
 POWER_MIN_BUBBLES = 64       # below this, or for few pairs, third bubbles come from the overlap graph
-POWER_MIN_FRACTION = 0.2     # use the power triangulation when deciding this share of pairs or more
+POWER_MIN_FRACTION = 0.01    # use the power triangulation when deciding this share of pairs or more
 FACE_RAMP = 0.02             # a spring's weight ramps up while its face grows to this x π r_min²
 OVERLAP_MARGIN = 0.05        # x min radius: pairs this near touching are re-checked every step
 SQUEEZE = 0.2                # any overlap pushes in full once squeezed this x L below its rest length
@@ -57,6 +58,9 @@ class ContactFinder:
         self._weights = None
         self._vis_source = None
         self._springs_of = None
+        self._triangulation = None
+        self._ring_sig = None
+        self._ring_hash = None
         self.list_builds = 0
         self.visibility_evaluations = 0
 
@@ -118,10 +122,12 @@ class ContactFinder:
         """The spring pairs (i, j), i < j, and their weights (m,) in (0, 1] (face_weights).
 
         Walls rule, incrementally: a pair's decision is kept while none of its bubbles
-        (i, j and the third bubbles that could cut its wall) has moved more than
-        REUSE_DISTANCE x min radius since that bubble was last looked at, and its overlap
-        neighbourhood is unchanged. Every kept decision was made exactly, on positions
-        within twice that distance of the present ones.
+        has moved more than REUSE_DISTANCE x min radius since that bubble was last looked
+        at. Its bubbles are i, j and those that could cut its wall: in a foam of many
+        bubbles the ring of its edge in the regular triangulation (kept across steps, see
+        triangulation.py), so a pair is also decided again when that ring changes; in a
+        small one every bubble overlapping both. Every kept decision was made exactly, on
+        positions within twice that distance of the present ones.
         """
         pairs = self.overlapping(p, alive)
         i, j = pairs
@@ -132,36 +138,79 @@ class ContactFinder:
         key = self._vis_pairs if pairs is self._vis_source else i * n + j
         self._vis_source = pairs
         if self._vis_pairs is None:
-            weight = face_weights(p, self.r, i, j)
+            triples = self._triples(p, alive, i, j)
+            weight = face_weights(p, self.r, i, j, triples=triples)
+            self._ring_sig = self._signature(triples, len(i))
             self._vis_p = p.copy()
             self.visibility_evaluations += 1
         else:
             tau = REUSE_DISTANCE * float(self.r.min())
             dirty = np.sum((p - self._vis_p) ** 2, axis=1) > tau * tau
-            old_key, old_weight = self._vis_pairs, self._weights
+            old_key, old_weight, sig = self._vis_pairs, self._weights, self._ring_sig
             if key is old_key or np.array_equal(key, old_key):
                 weight, new = old_weight, np.zeros(len(key), bool)
             else:
                 at = np.minimum(np.searchsorted(old_key, key), len(old_key) - 1)
                 found = old_key[at] == key if len(old_key) else np.zeros(len(key), bool)
                 weight = np.where(found, old_weight[at] if len(old_key) else 0.0, 1.0)
+                sig = np.where(found[:, None], sig[at] if len(old_key) else np.nan, np.nan)
                 new = ~found
                 gone = np.setdiff1d(old_key, key, assume_unique=True)
                 for ends in (i[new], j[new], gone // n, gone % n):
                     dirty[ends] = True
             if dirty.any():
                 adj = _adjacency(i, j, n)
-                near_dirty = adj @ dirty.astype(np.int8) > 0
-                need = dirty[i] | dirty[j] | (near_dirty[i] & near_dirty[j]) | new
-                if need.any():
+                triples = self._triples(p, alive, i, j)
+                if triples is None:
+                    near_dirty = adj @ dirty.astype(np.int8) > 0
+                    need = dirty[i] | dirty[j] | (near_dirty[i] & near_dirty[j]) | new
+                else:
+                    q, k, adjacent = triples
+                    now = self._signature(triples, len(i))
+                    moved = dirty[i] | dirty[j]
+                    cut_moved = np.bincount(q, weights=dirty[k], minlength=len(i)) > 0
+                    need = new | np.any(now != sig, axis=1) | (adjacent & (moved | cut_moved))
+                    # a pair with no edge has no face, unless one sphere holds the other
+                    maybe = np.flatnonzero(~adjacent & moved & ~need)
+                    maybe = maybe[(weight[maybe] != 0.0) | (wall_planes(p, self.r, i[maybe], j[maybe])[2] <= 0.0)]
+                    need[maybe] = True
+                    sig = now
+                need = np.flatnonzero(need)
+                if len(need):
                     weight = weight.copy()
-                    weight[need] = face_weights(p, self.r, i, j, subset=np.flatnonzero(need), adj=adj)
+                    weight[need] = face_weights(p, self.r, i, j, subset=need, adj=adj, triples=triples,
+                                                third="overlap" if triples is None else "auto")
                     self.visibility_evaluations += 1
                 self._vis_p[dirty] = p[dirty]
+            self._ring_sig = sig
         if weight is not self._weights or key is not self._vis_pairs or self._springs_of is None:
             self._springs_of = _SpringSet(self.r, i, j, weight)
         self._vis_pairs, self._weights = key, weight
         return self._springs_of.at(p)
+
+    def _triples(self, p, alive, i, j):
+        """power_triples for all the pairs, from the triangulation kept across steps;
+        None for a small foam (POWER_MIN_BUBBLES) or where there is no triangulation."""
+        if len(self.r) < POWER_MIN_BUBBLES:
+            return None
+        if self._triangulation is None:
+            self._triangulation = RegularTriangulation(self.r)
+        if not self._triangulation.update(p, np.flatnonzero(alive)):
+            return None
+        return power_triples(p, self.r, i, j, rings=self._triangulation.rings())
+
+    def _signature(self, triples, m: int):
+        """Which bubbles ring each pair's edge, as (m, 3) numbers: the count and two sums
+        of random integers below 2^20 per bubble (exact in floats, in any order); NaN
+        rows where the overlap graph is used."""
+        if triples is None:
+            return np.full((m, 3), np.nan)
+        if self._ring_hash is None:
+            self._ring_hash = np.random.default_rng(0).integers(0, 2 ** 20, (2, len(self.r))).astype(float)
+        q, k, _ = triples
+        return np.stack([np.bincount(q, minlength=m).astype(float),
+                         np.bincount(q, weights=self._ring_hash[0, k], minlength=m),
+                         np.bincount(q, weights=self._ring_hash[1, k], minlength=m)], axis=1)
 
 
 class _SpringSet:
@@ -232,7 +281,8 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
 
 
 def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
-                 subset: np.ndarray | None = None, adj=None, third: str = "auto") -> np.ndarray:
+                 subset: np.ndarray | None = None, adj=None, third: str = "auto",
+                 triples=None) -> np.ndarray:
     """For overlapping pairs (i, j): the weight of their face's spring, (m,) in [0, 1].
 
     A smooth ramp in the face's area a = A / (π min(r_i, r_j)²): 0 for a hidden wall,
@@ -244,7 +294,7 @@ def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     that is cut does not make the weight steep. A pair where one sphere holds the other
     weighs 1.
     """
-    share = face_shares(p, r, i, j, subset, adj, third, exact_below=AREA_CERTAIN)
+    share = face_shares(p, r, i, j, subset, adj, third, exact_below=AREA_CERTAIN, triples=triples)
     if subset is not None:
         i, j = i[subset], j[subset]
     _, _, rho2 = wall_planes(p, r, i, j)
@@ -254,17 +304,22 @@ def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
 
 def face_shares(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
                 subset: np.ndarray | None = None, adj=None, third: str = "auto",
-                exact_below: float = 1.0) -> np.ndarray:
+                exact_below: float = 1.0, triples=None) -> np.ndarray:
     """For overlapping pairs (i, j): the share of each wall's disk that is their face, (m,).
 
     0 for a hidden wall, 1 for a wall no third bubble cuts (or one sphere inside the other).
     A face that provably has an area of at least ``exact_below`` x π min(r_i, r_j)² may
     be given as 1: the exact area is computed only where it could matter.
     """
-    return _faces(p, r, i, j, subset, adj, third, areas=exact_below)[1]
+    return _faces(p, r, i, j, subset, adj, third, areas=exact_below, triples=triples)[1]
 
 
-def _faces(p, r, i, j, subset, adj, third, areas: float | None):
+def _wants_power(n_bubbles: int, asked: int, pairs: int) -> bool:
+    """Whether third bubbles for ``asked`` of ``pairs`` pairs come from the triangulation."""
+    return n_bubbles >= POWER_MIN_BUBBLES and asked >= POWER_MIN_FRACTION * pairs
+
+
+def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None):
     """(visible (m,) bool, visible share of the disk (m,) float or None) for pairs (i, j);
     shares are computed (exactly below ``areas``, see face_shares) unless areas is None.
 
@@ -273,6 +328,7 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None):
     ``third``: where the bubbles that may cut a wall come from: ``overlap`` (every bubble
     overlapping both), ``power`` (the ring of the pair's edge in the regular
     triangulation, see power_triples), or ``auto`` (power for many pairs of many bubbles).
+    ``triples``: power_triples' answer for all the pairs (i, j), if the caller has it.
 
     A point x of the wall of i and j belongs to their shared face unless a third bubble
     k has a smaller power there: |x-p_k|² - r_k² < |x-p_i|² - r_i² (= that of j on the
@@ -284,9 +340,20 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None):
     n_b = len(r)
     if adj is None:
         adj = _adjacency(i, j, n_b)
-    # the triangulation is of every bubble in a contact, whichever pairs are asked about
-    in_contact = np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=n_b))
+    asked = len(i) if subset is None else len(subset)
+    use_power = triples is not None or third == "power" or (
+        third == "auto" and _wants_power(n_b, asked, adj.nnz // 2))
+    if use_power and triples is None:
+        # the triangulation is of every bubble in a contact, whichever pairs are asked about
+        in_contact = np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=n_b))
+        triples = power_triples(p, r, i, j, in_contact)
     if subset is not None:
+        if triples is not None:                      # keep the subset's pairs, renumbered
+            q, k, adjacent = triples
+            where = np.full(len(i), -1)
+            where[subset] = np.arange(len(subset))
+            mine = where[q] >= 0
+            triples = (where[q[mine]], k[mine], adjacent[subset])
         i, j = i[subset], j[subset]
     m = len(i)
     normal, c, rho2 = wall_planes(p, r, i, j)
@@ -297,13 +364,9 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None):
     if m == 0:
         return visible, fraction
     q = k = None
-    use_power = third == "power" or (third == "auto" and n_b >= POWER_MIN_BUBBLES and (
-        subset is None or len(subset) >= POWER_MIN_FRACTION * adj.nnz / 2))
-    if use_power:
-        triples = power_triples(p, r, i, j, in_contact)
-        if triples is not None:
-            q, k, adjacent = triples
-            visible[~adjacent] = False        # no face in the power diagram at all
+    if triples is not None:
+        q, k, adjacent = triples
+        visible[~adjacent] = False            # no face in the power diagram at all
     if q is None:
         # third bubbles overlapping both: nonzeros of A[i] * A[j]
         common = adj[i].multiply(adj[j]).tocoo()
@@ -356,47 +419,31 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None):
 
 
 def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
-                  points: np.ndarray | None = None):
+                  points: np.ndarray | None = None, rings=None):
     """Third bubbles that bound each pair's face, from the regular triangulation.
 
-    The power diagram's dual is the lower convex hull of the lifted points
-    (p, |p|² - r²) (qhull, in 4-d). A pair (i, j) has a face only if it is an edge of it,
-    and its face is bounded by the ring of bubbles around that edge, so only those can
-    cut its disk. ``points``: the bubbles to triangulate (default: those of the pairs);
-    it must hold every bubble that can cut the pairs' walls, so asking about a few pairs
-    still needs the whole foam's triangulation. Returns (pair index q, third bubble k,
-    adjacent (m,) bool), or None
-    when qhull cannot triangulate (too few or degenerate points). Where points are exactly
-    cospherical (symmetric formations) qhull's triangulation can drop edges whose faces have
-    zero area; that is why small systems use the overlap graph (POWER_MIN_BUBBLES).
+    A pair (i, j) has a face only if it is an edge of the regular triangulation (the
+    power diagram's dual, see triangulation.py), and its face is bounded by the ring of
+    bubbles around that edge, so only those can cut its disk. ``rings``: the
+    triangulation's (e0, e1, third), as RegularTriangulation.rings() gives them; else it
+    is built here of ``points`` (default: the bubbles of the pairs), which must hold every
+    bubble that can cut the pairs' walls, so asking about a few pairs still needs the
+    whole foam's triangulation. Returns (pair index q, third bubble k, adjacent (m,) bool),
+    or None when qhull cannot triangulate (too few or degenerate points). Where points are
+    exactly cospherical (symmetric formations) qhull's triangulation can drop edges whose
+    faces have zero area; that is why small systems use the overlap graph
+    (POWER_MIN_BUBBLES).
     """
-    alive = (np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=len(r)))
-             if points is None else points)
-    if len(alive) < 6:
-        return None
-    pts = p[alive]
-    lift = np.c_[pts - pts.mean(axis=0), np.sum((pts - pts.mean(axis=0)) ** 2, 1) - r[alive] ** 2]
-    try:
-        hull = ConvexHull(lift, qhull_options="Qt Qbb Qc")
-    except (QhullError, ValueError):
-        return None
-    lower = hull.equations[:, 3] < 0                                 # the lower hull
-    if not lower.any():
-        return None
-    # the triangles of the triangulation, each once: a lower simplex's face is kept unless
-    # the neighbour across it is a lower simplex with a smaller index (which keeps it)
-    low = np.flatnonzero(lower)
-    nbr = hull.neighbors[low]                                        # across from vertex v
-    keep = ~lower[nbr] | (low[:, None] < nbr)
-    s_idx, v_idx = np.nonzero(keep)
-    face_of = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
-    tri = alive[hull.simplices[low[s_idx][:, None], face_of[v_idx]]]    # (f, 3)
-    # each triangle abc: edge ab has third c in its ring, ac has b, bc has a
-    e0 = tri[:, [0, 0, 1]].ravel()
-    e1 = tri[:, [1, 2, 2]].ravel()
-    third = tri[:, [2, 1, 0]].ravel()
+    if rings is None:
+        alive = (np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=len(r)))
+                 if points is None else points)
+        tri = RegularTriangulation(r)
+        if not tri.build(p, alive):
+            return None
+        rings = tri.rings()
+    e0, e1, third = rings
     n = len(r)
-    key = np.minimum(e0, e1) * n + np.maximum(e0, e1)
+    key = e0 * n + e1
     pair_key = i * n + j                     # sorted (i, j) as the finder makes them
     order = np.argsort(pair_key) if np.any(np.diff(pair_key) < 0) else np.arange(len(pair_key))
     at = np.minimum(np.searchsorted(pair_key[order], key), len(pair_key) - 1)

@@ -1,0 +1,87 @@
+"""The regular triangulation kept across steps (sim/triangulation.py) and the finder's
+incremental decisions built on it: both must equal what a fresh computation gives."""
+import numpy as np
+import pytest
+
+from foamcli import build_model
+from foamcli.sim.contacts import ContactFinder, face_weights
+from foamcli.sim.integrators import FoamSolver
+from foamcli.sim.model import initial_state
+from foamcli.sim.triangulation import RegularTriangulation
+from conftest import scene
+
+
+def ring_set(tri):
+    e0, e1, third = tri.rings()
+    return set(zip(e0.tolist(), e1.tolist(), third.tolist()))
+
+
+@pytest.fixture(scope="module")
+def settling_foam():
+    """Positions of a 400-bubble foam over 60 steps of settling (it rearranges)."""
+    model = build_model(scene("""
+        simulation: {gravity: false, stiffness: 50}
+        foam: [{count: 400, radius: [0.04, 0.06], seed: 2}]
+    """))
+    state, solver = initial_state(model), FoamSolver(model)
+    frames = []
+    for _ in range(60):
+        state = solver.step(state)
+        frames.append(state.p.copy())
+    return model.radii, frames
+
+
+def test_flipped_triangulation_is_the_one_qhull_builds(settling_foam):
+    """Step by step, the triangulation repaired by flips has the same edges and rings as
+    one built from scratch, and it was repaired (flips), not just built again."""
+    r, frames = settling_foam
+    points = np.arange(len(r))
+    kept = RegularTriangulation(r)
+    for p in frames:
+        assert kept.update(p, points)
+        fresh = RegularTriangulation(r)
+        assert fresh.build(p, points)
+        assert ring_set(kept) == ring_set(fresh)
+    assert kept.flips > 20
+    assert kept.builds < len(frames) // 2, kept.why
+
+
+def test_a_bubble_without_a_power_cell_is_tracked():
+    """A small bubble deep between large ones has no cell (no vertex of the triangulation);
+    moved out from between them it gets one, and the kept triangulation notices."""
+    rng = np.random.default_rng(1)
+    p = rng.uniform(-0.2, 0.2, (200, 3))
+    r = np.full(200, 0.05)
+    p[0], r[0] = (p[1] + p[2]) / 2, 0.005                 # between two others, tiny
+    points = np.arange(200)
+    tri = RegularTriangulation(r)
+    tri.build(p, points)
+    assert 0 in tri.redundant
+    for step in range(1, 30):
+        p[0] = (p[1] + p[2]) / 2 + step * 0.004 * np.array([1.0, 0.5, 0.2])
+        assert tri.update(p, points)
+        fresh = RegularTriangulation(r)
+        fresh.build(p, points)
+        assert ring_set(tri) == ring_set(fresh)
+        assert (0 in tri.redundant) == (0 in fresh.redundant)
+    assert 0 not in tri.redundant
+
+
+def test_incremental_face_weights_equal_fresh_ones(settling_foam):
+    """The finder decides again only pairs whose bubbles or ring moved: with a tenth of the
+    bubbles moved each step (far beyond the reuse distance) and the rest exactly still,
+    every kept weight must be the one a fresh computation gives."""
+    r, frames = settling_foam
+    p = frames[-1].copy()
+    alive = np.ones(len(r), bool)
+    finder = ContactFinder(r)
+    rng = np.random.default_rng(7)
+    for _ in range(25):
+        moved = rng.choice(len(r), len(r) // 10, replace=False)
+        p[moved] += rng.normal(0.0, 0.004, (len(moved), 3))
+        finder.springs(p, alive)
+        i, j = finder.overlapping(p, alive)
+        fresh = face_weights(p, r, i, j)
+        np.testing.assert_allclose(finder._weights, fresh, rtol=0, atol=1e-12)
+    assert finder._triangulation.flips > 0
+    assert finder.visibility_evaluations == 25
