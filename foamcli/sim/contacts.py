@@ -121,13 +121,15 @@ class ContactFinder:
     def springs(self, p: np.ndarray, alive: np.ndarray):
         """The spring pairs (i, j), i < j, and their weights (m,) in (0, 1] (face_weights).
 
-        Walls rule, incrementally: a pair's decision is kept while none of its bubbles
-        has moved more than REUSE_DISTANCE x min radius since that bubble was last looked
-        at. Its bubbles are i, j and those that could cut its wall: in a foam of many
-        bubbles the ring of its edge in the regular triangulation (kept across steps, see
-        triangulation.py), so a pair is also decided again when that ring changes; in a
-        small one every bubble overlapping both. Every kept decision was made exactly, on
-        positions within twice that distance of the present ones.
+        Walls rule, incrementally. Walls are decided on reference positions: each bubble's
+        position when it was last looked at, renewed once it has moved more than
+        REUSE_DISTANCE x min radius from it. A pair is decided again when one of its
+        bubbles is renewed: i, j and those that could cut its wall (in a foam of many
+        bubbles the ring of its edge in the regular triangulation of the reference
+        positions, kept across steps, see triangulation.py, and so also when that ring
+        changes; in a small one every bubble overlapping both). So every weight is exact
+        for positions within that distance of the present ones, and a bubble that does
+        not move that far costs nothing.
         """
         pairs = self.overlapping(p, alive)
         i, j = pairs
@@ -138,10 +140,10 @@ class ContactFinder:
         key = self._vis_pairs if pairs is self._vis_source else i * n + j
         self._vis_source = pairs
         if self._vis_pairs is None:
-            triples = self._triples(p, alive, i, j)
+            self._vis_p = p.copy()
+            triples = self._triples(p, alive, i, j, None)
             weight = face_weights(p, self.r, i, j, triples=triples)
             self._ring_sig = self._signature(triples, len(i))
-            self._vis_p = p.copy()
             self.visibility_evaluations += 1
         else:
             tau = REUSE_DISTANCE * float(self.r.min())
@@ -159,8 +161,10 @@ class ContactFinder:
                 for ends in (i[new], j[new], gone // n, gone % n):
                     dirty[ends] = True
             if dirty.any():
+                self._vis_p[dirty] = p[dirty]
+                ref = self._vis_p
                 adj = _adjacency(i, j, n)
-                triples = self._triples(p, alive, i, j)
+                triples = self._triples(ref, alive, i, j, np.flatnonzero(dirty))
                 if triples is None:
                     near_dirty = adj @ dirty.astype(np.int8) > 0
                     need = dirty[i] | dirty[j] | (near_dirty[i] & near_dirty[j]) | new
@@ -169,35 +173,33 @@ class ContactFinder:
                     now = self._signature(triples, len(i))
                     moved = dirty[i] | dirty[j]
                     cut_moved = np.bincount(q, weights=dirty[k], minlength=len(i)) > 0
+                    # a pair that is no edge has no face (weight 0) while its ring stays empty
                     need = new | np.any(now != sig, axis=1) | (adjacent & (moved | cut_moved))
-                    # a pair with no edge has no face, unless one sphere holds the other
-                    maybe = np.flatnonzero(~adjacent & moved & ~need)
-                    maybe = maybe[(weight[maybe] != 0.0) | (wall_planes(p, self.r, i[maybe], j[maybe])[2] <= 0.0)]
-                    need[maybe] = True
                     sig = now
                 need = np.flatnonzero(need)
                 if len(need):
                     weight = weight.copy()
-                    weight[need] = face_weights(p, self.r, i, j, subset=need, adj=adj, triples=triples,
+                    weight[need] = face_weights(ref, self.r, i, j, subset=need, adj=adj, triples=triples,
                                                 third="overlap" if triples is None else "auto")
                     self.visibility_evaluations += 1
-                self._vis_p[dirty] = p[dirty]
             self._ring_sig = sig
         if weight is not self._weights or key is not self._vis_pairs or self._springs_of is None:
             self._springs_of = _SpringSet(self.r, i, j, weight)
         self._vis_pairs, self._weights = key, weight
         return self._springs_of.at(p)
 
-    def _triples(self, p, alive, i, j):
-        """power_triples for all the pairs, from the triangulation kept across steps;
-        None for a small foam (POWER_MIN_BUBBLES) or where there is no triangulation."""
+    def _triples(self, ref, alive, i, j, moved):
+        """power_triples for all the pairs at the reference positions, from the
+        triangulation kept across steps (``moved``: the bubbles renewed since it was last
+        made regular, None: any); None for a small foam (POWER_MIN_BUBBLES) or where
+        there is no triangulation."""
         if len(self.r) < POWER_MIN_BUBBLES:
             return None
         if self._triangulation is None:
             self._triangulation = RegularTriangulation(self.r)
-        if not self._triangulation.update(p, np.flatnonzero(alive)):
+        if not self._triangulation.update(ref, np.flatnonzero(alive), moved):
             return None
-        return power_triples(p, self.r, i, j, rings=self._triangulation.rings())
+        return power_triples(ref, self.r, i, j, rings=self._triangulation.rings())
 
     def _signature(self, triples, m: int):
         """Which bubbles ring each pair's edge, as (m, 3) numbers: the count and two sums
@@ -292,14 +294,16 @@ def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     Measured against the smaller bubble rather than the wall's own disk, a spring also
     fades in as two bubbles begin to touch (no jump in force at contact), and a small disk
     that is cut does not make the weight steep. A pair where one sphere holds the other
-    weighs 1.
+    has no face and weighs 0: it is pushed apart by the squeeze rule (_SpringSet), which
+    is continuous there (a held pair weighing 1 made the weight jump from 1 to 0 as the
+    smaller sphere came out through the larger one's surface).
     """
     share = face_shares(p, r, i, j, subset, adj, third, exact_below=AREA_CERTAIN, triples=triples)
     if subset is not None:
         i, j = i[subset], j[subset]
     _, _, rho2 = wall_planes(p, r, i, j)
     x = np.clip(share * np.maximum(rho2, 0.0) / (FACE_RAMP * np.minimum(r[i], r[j]) ** 2), 0.0, 1.0)
-    return np.where(rho2 <= 0.0, 1.0, x * x * (3.0 - 2.0 * x))          # smoothstep
+    return np.where(rho2 <= 0.0, 0.0, x * x * (3.0 - 2.0 * x))          # smoothstep
 
 
 def face_shares(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,

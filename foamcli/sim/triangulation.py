@@ -50,7 +50,7 @@ class RegularTriangulation:
         self.ghosts = None           # (4, 3)
         self.redundant = None        # vertex ids without a power cell
         self._rings = None
-        self._inner = None           # (t, v, tets[t], far vertex) of the interior triangles
+        self._inner = None           # (t, v, u, tets[t], far vertex) of the interior triangles
         self._p = None               # the points' positions it was last made regular for
         self._failed = ""
         self.builds = 0
@@ -111,45 +111,64 @@ class RegularTriangulation:
 
     # -- keeping it regular ------------------------------------------------------------
 
-    def update(self, p: np.ndarray, points: np.ndarray) -> bool:
+    def update(self, p: np.ndarray, points: np.ndarray, moved: np.ndarray | None = None) -> bool:
         """Make this the regular triangulation of ``points`` at p: check, flip, or build.
-        False when no triangulation exists (qhull fails)."""
+        ``moved``: the only bubbles that moved since the last update (None: any may have);
+        only the tetrahedra around them are checked. False when no triangulation exists
+        (qhull fails)."""
         if self.tets is None or len(points) != len(self.points) or not np.array_equal(points, self.points):
             return self.build(p, points, "bubbles")
         centre, room = self._room
+        if moved is None:
+            verts = None
+        else:
+            verts = np.searchsorted(self.points, moved)
+            verts = verts[(verts < len(self.points)) & (self.points[np.minimum(verts, len(self.points) - 1)] == moved)]
+            if not len(verts):
+                return True
         if np.any(np.sum((p[self.points] - centre) ** 2, axis=1) >= room ** 2):
             return self.build(p, points, "room")  # a bubble left the ghosts' inscribed sphere
-        done = self._follow(self._p, p, SUBSTEPS)
-        if done is None:
+        if self._follow(self._p, p, verts, SUBSTEPS) is None:
             return self.build(p, points, self._failed)
         self._p = p[self.points].copy()
         return True
 
-    def _follow(self, start, p, depth: int):
+    def _follow(self, start, p, verts, depth: int):
         """Flip along the motion from ``start`` (positions of the points) to p; where a
-        tetrahedron would turn inside out on the way, in halves of it (``depth`` times)."""
+        tetrahedron would turn inside out on the way, in halves of it (``depth`` times).
+        ``verts``: the vertices that moved (None: any)."""
         end = p[self.points]
         x = self._coords(p)
         self.checks += 1
         live = np.flatnonzero(self.live)
+        if verts is not None:                       # only what holds a moved vertex can change
+            touched = np.zeros(len(x), bool)
+            touched[verts] = True
+            near = np.zeros(len(self.live), bool)
+            near[live] = touched[self.tets[live]].any(axis=1)
+            live = np.flatnonzero(near)
         if np.any(_orient(x[self.tets[live]]) <= 0.0):       # a tetrahedron turned inside out
             if depth == 0:
                 self._failed = "inverted"
                 return None
             half = p.copy()
             half[self.points] = 0.5 * (start + end)
-            if self._follow(start, half, depth - 1) is None:
+            if self._follow(start, half, verts, depth - 1) is None:
                 return None
-            return self._follow(half[self.points], p, depth - 1)
+            return self._follow(half[self.points], p, verts, depth - 1)
         w = self._weights()
         if self._inner is None:          # the interior triangles, each once (t < u)
-            t, v = np.nonzero(self.nbr[live] >= 0)
-            t = live[t]
+            every = np.flatnonzero(self.live)
+            t, v = np.nonzero(self.nbr[every] >= 0)
+            t = every[t]
             u = self.nbr[t, v]
             once = t < u
             t, v, u = t[once], v[once], u[once]
-            self._inner = (t, v, self.tets[t], self._far_vertex(t, u))
-        t, v, tets, far = self._inner
+            self._inner = (t, v, u, self.tets[t], self._far_vertex(t, u))
+        t, v, u, tets, far = self._inner
+        if verts is not None:
+            pick = np.flatnonzero(near[t] | near[u])
+            t, v, tets, far = t[pick], v[pick], tets[pick], far[pick]
         bad = _gaps(x, w, tets, far, scaled=True) < -GAP_TOLERANCE
         if bad.any() and not self._flip(x, w, list(zip(t[bad].tolist(), v[bad].tolist()))):
             self._failed = "flips"
