@@ -61,6 +61,7 @@ class ContactFinder:
         self._triangulation = None
         self._ring_sig = None
         self._ring_hash = None
+        self._triples_of = None      # (rings, pair keys, their triples, their signature)
         self.list_builds = 0
         self.visibility_evaluations = 0
 
@@ -141,9 +142,9 @@ class ContactFinder:
         self._vis_source = pairs
         if self._vis_pairs is None:
             self._vis_p = p.copy()
-            triples = self._triples(p, alive, i, j, None)
+            triples = self._triples(p, alive, i, j, None, key)
             weight = face_weights(p, self.r, i, j, triples=triples)
-            self._ring_sig = self._signature(triples, len(i))
+            self._ring_sig = self._signature(triples, len(i), key)
             self.visibility_evaluations += 1
         else:
             tau = REUSE_DISTANCE * float(self.r.min())
@@ -163,14 +164,15 @@ class ContactFinder:
             if dirty.any():
                 self._vis_p[dirty] = p[dirty]
                 ref = self._vis_p
-                adj = _adjacency(i, j, n)
-                triples = self._triples(ref, alive, i, j, np.flatnonzero(dirty))
+                adj = None
+                triples = self._triples(ref, alive, i, j, np.flatnonzero(dirty), key)
                 if triples is None:
+                    adj = _adjacency(i, j, n)
                     near_dirty = adj @ dirty.astype(np.int8) > 0
                     need = dirty[i] | dirty[j] | (near_dirty[i] & near_dirty[j]) | new
                 else:
                     q, k, adjacent = triples
-                    now = self._signature(triples, len(i))
+                    now = self._signature(triples, len(i), key)
                     moved = dirty[i] | dirty[j]
                     cut_moved = np.bincount(q, weights=dirty[k], minlength=len(i)) > 0
                     # a pair that is no edge has no face (weight 0) while its ring stays empty
@@ -188,31 +190,42 @@ class ContactFinder:
         self._vis_pairs, self._weights = key, weight
         return self._springs_of.at(p)
 
-    def _triples(self, ref, alive, i, j, moved):
+    def _triples(self, ref, alive, i, j, moved, key):
         """power_triples for all the pairs at the reference positions, from the
         triangulation kept across steps (``moved``: the bubbles renewed since it was last
         made regular, None: any); None for a small foam (POWER_MIN_BUBBLES) or where
-        there is no triangulation."""
+        there is no triangulation. Kept while neither the rings nor the pairs change."""
         if len(self.r) < POWER_MIN_BUBBLES:
             return None
         if self._triangulation is None:
             self._triangulation = RegularTriangulation(self.r)
         if not self._triangulation.update(ref, np.flatnonzero(alive), moved):
             return None
-        return power_triples(ref, self.r, i, j, rings=self._triangulation.rings())
+        rings = self._triangulation.rings()
+        cached = self._triples_of
+        if cached is None or cached[0] is not rings or not (cached[1] is key or np.array_equal(cached[1], key)):
+            triples = power_triples(ref, self.r, i, j, rings=rings)
+            self._triples_of = cached = (rings, key, triples, None)
+        return cached[2]
 
-    def _signature(self, triples, m: int):
+    def _signature(self, triples, m: int, key):
         """Which bubbles ring each pair's edge, as (m, 3) numbers: the count and two sums
         of random integers below 2^20 per bubble (exact in floats, in any order); NaN
         rows where the overlap graph is used."""
         if triples is None:
             return np.full((m, 3), np.nan)
+        cached = self._triples_of
+        if cached[2] is triples and cached[3] is not None:
+            return cached[3]
         if self._ring_hash is None:
             self._ring_hash = np.random.default_rng(0).integers(0, 2 ** 20, (2, len(self.r))).astype(float)
         q, k, _ = triples
-        return np.stack([np.bincount(q, minlength=m).astype(float),
-                         np.bincount(q, weights=self._ring_hash[0, k], minlength=m),
-                         np.bincount(q, weights=self._ring_hash[1, k], minlength=m)], axis=1)
+        sig = np.stack([np.bincount(q, minlength=m).astype(float),
+                        np.bincount(q, weights=self._ring_hash[0, k], minlength=m),
+                        np.bincount(q, weights=self._ring_hash[1, k], minlength=m)], axis=1)
+        if cached[2] is triples:
+            self._triples_of = cached[:3] + (sig,)
+        return sig
 
 
 class _SpringSet:
@@ -342,15 +355,14 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None):
     spring can push them apart.
     """
     n_b = len(r)
-    if adj is None:
-        adj = _adjacency(i, j, n_b)
     asked = len(i) if subset is None else len(subset)
     use_power = triples is not None or third == "power" or (
-        third == "auto" and _wants_power(n_b, asked, adj.nnz // 2))
+        third == "auto" and _wants_power(n_b, asked, len(i)))
     if use_power and triples is None:
         # the triangulation is of every bubble in a contact, whichever pairs are asked about
         in_contact = np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=n_b))
         triples = power_triples(p, r, i, j, in_contact)
+    i_all, j_all = i, j
     if subset is not None:
         if triples is not None:                      # keep the subset's pairs, renumbered
             q, k, adjacent = triples
@@ -373,6 +385,8 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None):
         visible[~adjacent] = False            # no face in the power diagram at all
     if q is None:
         # third bubbles overlapping both: nonzeros of A[i] * A[j]
+        if adj is None:
+            adj = _adjacency(i_all, j_all, n_b)
         common = adj[i].multiply(adj[j]).tocoo()
         q, k = common.row, common.col
     if len(q) == 0:
