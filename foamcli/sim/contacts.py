@@ -17,7 +17,9 @@ at FACE_RAMP x π r_min², which nearly every real face exceeds (face_weights).
 
 Pairs are found with a cKDTree and kept in a Verlet neighbour list (candidate pairs
 within r_i + r_j + skin), rebuilt only when some bubble has moved by half the skin,
-as molecular-dynamics codes do.
+as molecular-dynamics codes do. The bubbles that can cut a pair's wall come from the
+regular triangulation (the power diagram's dual), kept across steps by flips
+(triangulation.py); walls are decided again only around bubbles that moved (springs).
 """
 from __future__ import annotations
 
@@ -32,8 +34,8 @@ SKIN = 0.3                   # Verlet skin, in units of the largest radius
 VISIBILITY_SLACK = 1e-6      # a wall is visible while cut away by less than this x (r_i + r_j)
 REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
 _CHUNK = 4096                # pairs per vectorised visibility batch
-POWER_MIN_BUBBLES = 64       # below this, or for few pairs, third bubbles come from the overlap graph
-POWER_MIN_FRACTION = 0.01    # use the power triangulation when deciding this share of pairs or more
+POWER_MIN_BUBBLES = 64       # below this, third bubbles come from the overlap graph
+POWER_MIN_FRACTION = 0.01    # one-off calls: triangulate when deciding this share of pairs or more
 FACE_RAMP = 0.02             # a spring's weight ramps up while its face grows to this x π r_min²
 OVERLAP_MARGIN = 0.05        # x min radius: pairs this near touching are re-checked every step
 SQUEEZE = 0.2                # any overlap pushes in full once squeezed this x L below its rest length

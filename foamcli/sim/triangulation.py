@@ -9,15 +9,19 @@ While a foam settles its bubbles move a little each step and only a handful of t
 ~6 n tetrahedra change: building the hull again every step (~0.3 s at 10,000 bubbles)
 is nearly all wasted. So the triangulation is kept, as a kinetic data structure:
 
-- every step each interior triangle is checked for local regularity: the vertex across
-  it must not lie below the lifted plane of the tetrahedron on this side (``_gaps``);
-  a triangulation of a fixed convex domain whose tetrahedra are all positively oriented
-  and whose triangles are all locally regular is the regular triangulation;
+- each update checks the triangles around the bubbles that moved for local regularity:
+  the vertex across a triangle must not lie below the lifted plane of the tetrahedron
+  on this side (``_gaps``); a triangulation of a fixed convex domain whose tetrahedra are
+  all positively oriented and whose triangles are all locally regular is the regular
+  triangulation;
 - a triangle that is not is repaired by a 2-3 or 3-2 flip, and the triangles of the new
   tetrahedra are checked again, until none is left (the standard flip algorithm);
-- qhull builds it again where that cannot work: a tetrahedron turned inside out, a flip
-  that is not possible (degenerate or non-convex configurations), a bubble without a
-  power cell getting one, or a bubble leaving the room the ghosts leave.
+- a bubble without a power cell (no vertex) is found by a walk through the tetrahedra;
+  once it rises below the lifted triangulation it gets a cell and is inserted (1-4 split,
+  then flips); a motion that would turn a tetrahedron inside out is followed in halves;
+- qhull builds it again where that cannot work (an inverted tetrahedron even in halves,
+  a triangle no flip can repair, a bubble leaving the room the ghosts leave), and for a
+  few updates after repairs failed, while the foam moves too fast for them.
 
 Four ghost points (radius 0, the corners of a tetrahedron well around the foam) make
 the domain fixed: without them every move of a bubble on the foam's surface would
@@ -32,6 +36,7 @@ from scipy.spatial import ConvexHull, QhullError
 GHOST_MARGIN = 1.0           # the ghosts' inscribed sphere: the foam's reach (+ 4 r) grown by this x it
 GAP_TOLERANCE = 1e-12        # x (scale of a tetrahedron)²: a lift gap below -this is a violation
 SUBSTEPS = 3                 # a motion that inverts a tetrahedron is followed in up to 2^this parts
+MAX_COOLDOWN = 16            # after repairs fail n times in a row, build the next 2^n - 1 (at most this)
 MAX_WALK = 200               # steps a walk may take to find the tetrahedron holding a point
 _TETRAHEDRON = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], float)   # inradius 1
 _FACE_OF = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])   # face opposite vertex v
@@ -53,6 +58,8 @@ class RegularTriangulation:
         self._inner = None           # (t, v, u, tets[t], far vertex) of the interior triangles
         self._p = None               # the points' positions it was last made regular for
         self._failed = ""
+        self._failures = 0           # repairs failed in a row (reset by one that works)
+        self._cooldown = 0           # updates left that build at once, without trying flips
         self.builds = 0
         self.why = {}                # why it was built again: reason -> count
         self.flips = 0
@@ -128,8 +135,14 @@ class RegularTriangulation:
                 return True
         if np.any(np.sum((p[self.points] - centre) ** 2, axis=1) >= room ** 2):
             return self.build(p, points, "room")  # a bubble left the ghosts' inscribed sphere
+        if self._cooldown > 0:                    # flips failed lately: the foam moves fast
+            self._cooldown -= 1
+            return self.build(p, points, "cooldown")
         if self._follow(self._p, p, verts, SUBSTEPS) is None:
+            self._failures += 1
+            self._cooldown = min(2 ** self._failures, MAX_COOLDOWN) - 1
             return self.build(p, points, self._failed)
+        self._failures = 0
         self._p = p[self.points].copy()
         return True
 
