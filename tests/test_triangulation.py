@@ -18,16 +18,17 @@ def ring_set(tri):
 
 @pytest.fixture(scope="module")
 def settling_foam():
-    """Positions of a 400-bubble foam over 60 steps of settling (it rearranges)."""
+    """Positions of a 400-bubble foam over steps 40-100 of settling (it still rearranges)."""
     model = build_model(scene("""
         simulation: {gravity: false, stiffness: 50}
         foam: [{count: 400, radius: [0.04, 0.06], seed: 2}]
     """))
     state, solver = initial_state(model), FoamSolver(model)
     frames = []
-    for _ in range(60):
+    for step in range(100):
         state = solver.step(state)
-        frames.append(state.p.copy())
+        if step >= 40:
+            frames.append(state.p.copy())
     return model.radii, frames
 
 
@@ -43,7 +44,7 @@ def test_flipped_triangulation_is_the_one_qhull_builds(settling_foam):
         assert fresh.build(p, points)
         assert ring_set(kept) == ring_set(fresh)
     assert kept.flips > 20
-    assert kept.builds < len(frames) // 2, kept.why
+    assert kept.builds < len(frames) // 4, kept.why
 
 
 def test_a_bubble_without_a_power_cell_is_tracked():

@@ -36,7 +36,7 @@ from scipy.spatial import ConvexHull, QhullError
 GHOST_MARGIN = 1.0           # the ghosts' inscribed sphere: the foam's reach (+ 4 r) grown by this x it
 GAP_TOLERANCE = 1e-12        # x (scale of a tetrahedron)²: a lift gap below -this is a violation
 SUBSTEPS = 3                 # a motion that inverts a tetrahedron is followed in up to 2^this parts
-MAX_COOLDOWN = 16            # after repairs fail n times in a row, build the next 2^n - 1 (at most this)
+MAX_COOLDOWN = 8             # after repairs fail n times in a row, build the next n - 1 (at most this)
 MAX_WALK = 200               # steps a walk may take to find the tetrahedron holding a point
 _TETRAHEDRON = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], float)   # inradius 1
 _FACE_OF = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])   # face opposite vertex v
@@ -140,7 +140,7 @@ class RegularTriangulation:
             return self.build(p, points, "cooldown")
         if self._follow(self._p, p, verts, SUBSTEPS) is None:
             self._failures += 1
-            self._cooldown = min(2 ** self._failures, MAX_COOLDOWN) - 1
+            self._cooldown = min(self._failures, MAX_COOLDOWN) - 1
             return self.build(p, points, self._failed)
         self._failures = 0
         self._p = p[self.points].copy()
