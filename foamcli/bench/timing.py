@@ -1,11 +1,11 @@
 """Timing in the thesis's form (model.md §6): bubbles x drawing on / off -> frames per second.
 
 For each size: steps/s of the simulation alone (a random foam settled until it is at
-rest, or for a fixed number of steps where that would take hours; the default contact
-rule and solver), the same stepping one state again and again (every contact decision
+rest or settled, or for a fixed number of steps where that would take hours; the default
+contact rule, solver and damping; stepped on from there, the steps that decide walls
+again counted), the same stepping one state again and again (every contact decision
 reused: what any foam at rest costs), frames/s of the drawing alone (1280x720,
-everything on), and
-frames/s of both, as the thesis's on/off columns; beside them the thesis's own figures
+everything on), and frames/s of both, as the thesis's on/off columns; beside them the thesis's own figures
 and, up to the size that fits, a faithful re-implementation of the thesis's method
 (dense matrices, dense Cholesky, all-pairs contacts) run on this machine.
 """
@@ -32,15 +32,17 @@ FULL_SIZES = [1, 5, 10, 15, 30, 50, 60, 100, 120, 150, 180, 1000, 10_000, 100_00
 QUICK_SIZES = [1, 5, 10, 30, 120]
 DRAW_LIMIT = 1000            # drawing is timed up to this many bubbles (default: exact surfaces)
 THESIS_METHOD_LIMIT = 600    # dense 3n x 3n Cholesky up to this size (n = 600: 1800² doubles)
-MAX_SETTLE_STEPS = 1500      # a foam up to 10,000 bubbles settles until at rest, at most this long
+MAX_SETTLE_STEPS = 1500      # a foam up to 10,000 bubbles settles until it is, at most this long
 SETTLE_STEPS_LARGE = 40      # steps a 100,000-bubble foam settles (~15 s each while it moves)
 REST_MOVE = 1e-8             # x radius: at rest when no bubble moved this far in a step
+CREEP_MOVE = 1e-5            # x radius: settled when half the bubbles are at rest, none moves this far,
+SETTLED_FOR = 20             # ... for this many steps in a row
 CACHE = os.path.join(os.path.expanduser("~"), ".cache", "foamsim", "bench")
-CACHE_VERSION = 3            # bump when the model changes what a settled foam is (3: at rest)
+CACHE_VERSION = 4            # bump when the model changes what a settled foam is (4: default damping)
 
 FOAM_SCENE = """
 name: bench foam {n}
-simulation: {{gravity: false, stiffness: 50, damping: {{viscous: 0.5, laplacian: 0.5}}}}
+simulation: {{gravity: false, stiffness: 50}}
 foam: [{{count: {n}, radius: [0.04, 0.06], seed: 11}}]
 camera: {{position: [{cam}, {camy}, {cam}], target: [0, 0, 0], fov: 40}}
 """
@@ -53,36 +55,55 @@ def bench_model(n: int):
 
 
 def settled_state(model, n: int, max_steps: int, use_cache: bool):
-    """A foam of n bubbles stepped until it is at rest — no bubble moved REST_MOVE radii in
-    the last step — or for ``max_steps``: (state, steps taken, at rest). Cached on disk:
-    settling is not timed."""
+    """A foam of n bubbles stepped until it is settled, or for ``max_steps``:
+    (state, steps taken, how it ended: "at rest", "settled" or "moving", the largest move
+    of its last step in radii). At rest: no bubble moved REST_MOVE radii in the last
+    step. Settled: for SETTLED_FOR steps in a row, half of them moved less than that and
+    none CREEP_MOVE radii — a few bubbles creep on (a soft mode, or a wall the finder
+    decides again now and then), which is what stepping it goes on costing. Cached on
+    disk: settling is not timed."""
     path = os.path.join(CACHE, f"settled-v{CACHE_VERSION}-{n}-{max_steps}.npz")
     if use_cache and os.path.exists(path):
         z = np.load(path)
         if z["p"].shape == model.p0.shape:
             state = State(z["p"], z["v"], np.ones(n, bool), float(z["t"]), int(z["step"]))
-            return state, int(z["step"]), bool(z["at_rest"])
+            return state, int(z["step"]), str(z["ended"]), float(z["last_move"])
     state = initial_state(model)
     solver = FoamSolver(model)
-    at_rest = False
-    while state.step < max_steps and not at_rest:
+    ended, last_move, calm = "moving", np.inf, 0
+    while state.step < max_steps and ended == "moving":
         before = state.p
         state = solver.step(state)
-        at_rest = bool(np.all(np.linalg.norm(state.p - before, axis=1) < REST_MOVE * model.radii))
+        move = np.linalg.norm(state.p - before, axis=1) / model.radii
+        last_move = float(move.max())
+        calm = calm + 1 if np.median(move) < REST_MOVE and last_move < CREEP_MOVE else 0
+        ended = "at rest" if last_move < REST_MOVE else ("settled" if calm >= SETTLED_FOR else "moving")
     if use_cache:
         os.makedirs(CACHE, exist_ok=True)
-        np.savez(path, p=state.p, v=state.v, t=state.t, step=state.step, at_rest=at_rest)
-    return state, state.step, at_rest
+        np.savez(path, p=state.p, v=state.v, t=state.t, step=state.step, ended=ended,
+                 last_move=last_move)
+    return state, state.step, ended, last_move
 
 
 def settle_steps(n: int, quick: bool) -> int:
     """The most steps a bench foam of n bubbles settles before it is timed (not timed
-    themselves): 1,000 bubbles come to rest in ~900 steps; 10,000 still rearrange here and
-    there after 1,500 (~20 minutes of settling), and 100,000 would take hours, so it is
-    timed after SETTLE_STEPS_LARGE, still moving."""
+    themselves): 1,000 bubbles settle in some 500 steps, 10,000 in some 800 (~10 minutes),
+    and 100,000 would take hours, so it is timed after SETTLE_STEPS_LARGE, still moving."""
     if n <= 1:
         return 0
     return 20 if quick else (MAX_SETTLE_STEPS if n <= 10_000 else SETTLE_STEPS_LARGE)
+
+
+def _throughput(fn, min_time: float, min_reps: int) -> float:
+    """Calls per second over a run of calls (at least ``min_reps``, ``min_time``): what
+    stepping a foam on costs, the steps that decide walls again included."""
+    fn()                                   # warm-up
+    total, reps = 0.0, 0
+    while reps < min_reps or total < min_time:
+        t = time.perf_counter()
+        fn()
+        total, reps = total + time.perf_counter() - t, reps + 1
+    return reps / total
 
 
 def _rate(fn, min_time: float, max_reps: int) -> float:
@@ -106,15 +127,16 @@ def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
         if echo:
             echo(f"  timing {n} bubbles ...")
         sc, model = bench_model(n)
-        state, settled_for, at_rest = settled_state(model, n, settle_steps(n, quick), use_cache=not quick)
+        state, settled_for, ended, last_move = settled_state(model, n, settle_steps(n, quick),
+                                                              use_cache=not quick)
         solver = FoamSolver(model)
         box = {"s": state}
 
         def sim():
             box["s"] = solver.step(box["s"])
-        steps_per_s = _rate(sim, min_time, 50 if n < 10_000 else 10)
+        steps_per_s = _throughput(sim, 2.5 * min_time, 3 if n > 10_000 else 50)
         row = {"bubbles": n, "sim_steps_per_s": steps_per_s, "settle_steps": settled_for,
-               "at_rest": at_rest, "cg_iterations": solver.last.cg_iterations,
+               "settle_end": ended, "settle_last_move": last_move, "cg_iterations": solver.last.cg_iterations,
                "contacts": solver.last.contacts}
         # the floor a foam at rest reaches: steps from one state, so every contact decision
         # and the matrix layout are reused (what the settling foam still re-decides is the rest)

@@ -407,7 +407,9 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None):
     cuts = ~killed & (dist < rho[q]) & ~flat & visible[q]
     q, gu, dist = q[cuts], g[cuts] / gn[cuts, None], dist[cuts]
     # per pair, the cutting lines sorted from the deepest cut outwards, padded to one width
-    order = np.lexsort((dist, q))
+    # (one float key, pair + depth in [0, 1): the order within a pair only guides the
+    # active set of _disk_meets_halfplanes, so ties that rounding merges do not matter)
+    order = np.argsort(q + 0.5 * (1.0 + dist / rho[q]) * (1.0 - 1e-9), kind="stable")
     q, gu, dist = q[order], gu[order], dist[order]
     start = np.flatnonzero(np.r_[True, q[1:] != q[:-1]]) if len(q) else np.zeros(0, int)
     pairs, count = q[start], np.diff(np.r_[start, len(q)])
