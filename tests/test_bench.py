@@ -28,7 +28,8 @@ def test_timing_rows_are_complete(report):
         assert r["sim_steps_per_s"] > 0 and r["draw_fps"] > 0 and r["sim_and_draw_fps"] > 0
         assert r["sim_resting_steps_per_s"] > 0
         assert r["thesis_method_steps_per_s"] > 0
-        assert 0 <= r["settle_steps"] <= 20 and r["settle_end"] in ("at rest", "settled", "moving")   # --quick settles 20
+        assert 0 <= r["settle_steps"] <= 20                    # --quick settles 20 steps at most
+        assert r["foam"] in (("–",) if r["bubbles"] == 1 else ("at rest", "settled", "moving"))
     assert rows[-1]["thesis_gpu_cg_on"] == 6          # the thesis's own figure for 120 bubbles
 
 

@@ -69,9 +69,7 @@ def _table(header, rows) -> str:
 def _settled(r) -> str:
     if "settle_steps" not in r or r["bubbles"] <= 1:
         return "–"
-    if r["settle_end"] == "moving":
-        return f"{r['settle_steps']} steps, moving"
-    return f"{r['settle_end']} after {r['settle_steps']}"
+    return f"{r['foam']} after {r['settle_steps']}"
 
 
 def timing_table(t) -> str:
@@ -123,11 +121,12 @@ def markdown(report, figures=()) -> str:
         lines += ["## Timing", "",
                   "Frames per second in the thesis's form (model.md §6): the simulation alone "
                   "(steps/s of a random foam, default contact rule, solver and damping, stepped "
-                  "on from where it settled: at rest (no bubble moves 1e-8 radii in a step) or "
-                  "settled (20 steps in a row where half the bubbles are at rest and none moves "
-                  "1e-5 radii), at most 1,500 steps (40 for 100,000 bubbles, where it would take "
-                  "hours) — \"foam\" says which; \"one state again\": stepping one state again "
-                  "and again, every decision reused, which is what any foam at rest costs), the "
+                  "on after it settled for at most 1,500 steps (40 for 100,000 bubbles, where it "
+                  "would take hours); \"foam\" says how it moved while it was timed: at rest (no "
+                  "bubble moved 1e-8 radii in a step), settled (in every step half of them moved "
+                  "less than 1e-7 radii and none 1e-5) or moving; \"one state again\": stepping "
+                  "one state again and again, every decision reused, which is what any foam at "
+                  "rest costs), the "
                   "drawing alone (1280x720, exact surfaces, cube map, smoke, walls computed per "
                   "frame) and both. The thesis's "
                   f"figures were measured on {report['timing']['thesis_hardware']}. "

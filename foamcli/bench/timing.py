@@ -34,8 +34,9 @@ DRAW_LIMIT = 1000            # drawing is timed up to this many bubbles (default
 THESIS_METHOD_LIMIT = 600    # dense 3n x 3n Cholesky up to this size (n = 600: 1800² doubles)
 MAX_SETTLE_STEPS = 1500      # a foam up to 10,000 bubbles settles until it is, at most this long
 SETTLE_STEPS_LARGE = 40      # steps a 100,000-bubble foam settles (~15 s each while it moves)
-REST_MOVE = 1e-8             # x radius: at rest when no bubble moved this far in a step
-CREEP_MOVE = 1e-5            # x radius: settled when half the bubbles are at rest, none moves this far,
+REST_MOVE = 1e-8             # x radius: at rest when no bubble moves this far in a step
+CALM_MOVE = 1e-7             # x radius: settled when half the bubbles move less than this,
+CREEP_MOVE = 1e-5            # ... none this far,
 SETTLED_FOR = 20             # ... for this many steps in a row
 CACHE = os.path.join(os.path.expanduser("~"), ".cache", "foamsim", "bench")
 CACHE_VERSION = 4            # bump when the model changes what a settled foam is (4: default damping)
@@ -54,35 +55,42 @@ def bench_model(n: int):
     return sc, build_model(sc)
 
 
+def how_still(moves: np.ndarray) -> str:
+    """"at rest", "settled" or "moving": what steps with these moves (steps, n) in radii
+    show. At rest: no bubble moved REST_MOVE radii in a step. Settled: in every step half
+    the bubbles moved less than CALM_MOVE and none CREEP_MOVE (a few creep on: a soft
+    mode, or a wall the finder decides again now and then)."""
+    if len(moves) and np.all(moves.max(axis=1) < REST_MOVE):
+        return "at rest"
+    if len(moves) and np.all((np.median(moves, axis=1) < CALM_MOVE) & (moves.max(axis=1) < CREEP_MOVE)):
+        return "settled"
+    return "moving"
+
+
 def settled_state(model, n: int, max_steps: int, use_cache: bool):
-    """A foam of n bubbles stepped until it is settled, or for ``max_steps``:
-    (state, steps taken, how it ended: "at rest", "settled" or "moving", the largest move
-    of its last step in radii). At rest: no bubble moved REST_MOVE radii in the last
-    step. Settled: for SETTLED_FOR steps in a row, half of them moved less than that and
-    none CREEP_MOVE radii — a few bubbles creep on (a soft mode, or a wall the finder
-    decides again now and then), which is what stepping it goes on costing. Cached on
-    disk: settling is not timed."""
+    """A foam of n bubbles stepped until it is at rest (one step) or settled (SETTLED_FOR
+    steps in a row), or for ``max_steps``: (state, steps taken). Cached on disk: settling
+    is not timed."""
     path = os.path.join(CACHE, f"settled-v{CACHE_VERSION}-{n}-{max_steps}.npz")
     if use_cache and os.path.exists(path):
         z = np.load(path)
         if z["p"].shape == model.p0.shape:
             state = State(z["p"], z["v"], np.ones(n, bool), float(z["t"]), int(z["step"]))
-            return state, int(z["step"]), str(z["ended"]), float(z["last_move"])
+            return state, int(z["step"])
     state = initial_state(model)
     solver = FoamSolver(model)
-    ended, last_move, calm = "moving", np.inf, 0
-    while state.step < max_steps and ended == "moving":
+    recent = []
+    while state.step < max_steps:
         before = state.p
         state = solver.step(state)
-        move = np.linalg.norm(state.p - before, axis=1) / model.radii
-        last_move = float(move.max())
-        calm = calm + 1 if np.median(move) < REST_MOVE and last_move < CREEP_MOVE else 0
-        ended = "at rest" if last_move < REST_MOVE else ("settled" if calm >= SETTLED_FOR else "moving")
+        recent = (recent + [np.linalg.norm(state.p - before, axis=1) / model.radii])[-SETTLED_FOR:]
+        if how_still(np.array(recent[-1:])) == "at rest" or (
+                len(recent) == SETTLED_FOR and how_still(np.array(recent)) == "settled"):
+            break
     if use_cache:
         os.makedirs(CACHE, exist_ok=True)
-        np.savez(path, p=state.p, v=state.v, t=state.t, step=state.step, ended=ended,
-                 last_move=last_move)
-    return state, state.step, ended, last_move
+        np.savez(path, p=state.p, v=state.v, t=state.t, step=state.step)
+    return state, state.step
 
 
 def settle_steps(n: int, quick: bool) -> int:
@@ -127,16 +135,21 @@ def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
         if echo:
             echo(f"  timing {n} bubbles ...")
         sc, model = bench_model(n)
-        state, settled_for, ended, last_move = settled_state(model, n, settle_steps(n, quick),
-                                                              use_cache=not quick)
+        state, settled_for = settled_state(model, n, settle_steps(n, quick), use_cache=not quick)
         solver = FoamSolver(model)
         box = {"s": state}
+        moves = []
 
         def sim():
+            before = box["s"].p
             box["s"] = solver.step(box["s"])
+            moves.append(np.linalg.norm(box["s"].p - before, axis=1) / model.radii)
         steps_per_s = _throughput(sim, 2.5 * min_time, 3 if n > 10_000 else 50)
+        timed = np.array(moves)
         row = {"bubbles": n, "sim_steps_per_s": steps_per_s, "settle_steps": settled_for,
-               "settle_end": ended, "settle_last_move": last_move, "cg_iterations": solver.last.cg_iterations,
+               # how the foam moved while it was timed
+               "foam": how_still(timed) if n > 1 else "–", "max_move": float(timed.max()),
+               "median_move": float(np.median(timed)), "cg_iterations": solver.last.cg_iterations,
                "contacts": solver.last.contacts}
         # the floor a foam at rest reaches: steps from one state, so every contact decision
         # and the matrix layout are reused (what the settling foam still re-decides is the rest)

@@ -44,7 +44,7 @@ _FACE_OF = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])   # face oppos
 
 class RegularTriangulation:
     """The regular triangulation of ``points`` (bubble indices) at positions p, repaired
-    by flips as they move. ``rings(p)`` gives its edges with their third bubbles."""
+    by flips as they move (``update``). ``rings()`` gives its edges with their rings."""
 
     def __init__(self, radii: np.ndarray):
         self.r = np.asarray(radii, dtype=float)
@@ -54,6 +54,8 @@ class RegularTriangulation:
         self.live = None             # (T,) bool
         self.ghosts = None           # (4, 3)
         self.redundant = None        # vertex ids without a power cell
+        self._located = None         # the tetrahedron each was last found in
+        self._room = None            # (centre, radius): where bubbles may go without a rebuild
         self._rings = None
         self._inner = None           # (t, v, u, tets[t], far vertex) of the interior triangles
         self._p = None               # the points' positions it was last made regular for
@@ -102,7 +104,7 @@ class RegularTriangulation:
         renumber = np.full(len(lower), -1)
         renumber[low] = np.arange(len(low))
         tets = hull.simplices[low].copy()
-        nbr = renumber[hull.neighbors[low]]                 # upper facets: -1 (the box)
+        nbr = renumber[hull.neighbors[low]]                 # upper facets: -1 (the ghosts' hull)
         # orient every tetrahedron positively (swap two vertices and their neighbours)
         neg = _orient(x[tets]) < 0
         tets[neg] = tets[neg][:, [1, 0, 2, 3]]
@@ -337,7 +339,7 @@ class RegularTriangulation:
         if at is None:
             return False
         self._located = at
-        emerged = _gaps(x, w, self.tets[at], self.redundant) < 0.0
+        emerged = _gaps(x, w, self.tets[at], self.redundant, scaled=True) < -GAP_TOLERANCE
         if not emerged.any():
             return True
         for q in self.redundant[emerged].tolist():
