@@ -124,7 +124,7 @@ def markdown(report, figures=()) -> str:
                   "on after it settled for at most 1,500 steps (40 for 100,000 bubbles, where it "
                   "would take hours); \"foam\" says how it moved while it was timed: at rest (no "
                   "bubble moved 1e-8 radii in a step), settled (in every step half of them moved "
-                  "less than 1e-7 radii and none 1e-5) or moving; \"one state again\": stepping "
+                  "less than 1e-7 radii and none 1e-4) or moving; \"one state again\": stepping "
                   "one state again and again, every decision reused, which is what any foam at "
                   "rest costs), the "
                   "drawing alone (1280x720, exact surfaces, cube map, smoke, walls computed per "

@@ -36,8 +36,9 @@ MAX_SETTLE_STEPS = 1500      # a foam up to 10,000 bubbles settles until it is, 
 SETTLE_STEPS_LARGE = 40      # steps a 100,000-bubble foam settles (~15 s each while it moves)
 REST_MOVE = 1e-8             # x radius: at rest when no bubble moves this far in a step
 CALM_MOVE = 1e-7             # x radius: settled when half the bubbles move less than this,
-CREEP_MOVE = 1e-5            # ... none this far,
+CREEP_MOVE = 1e-4            # ... none this far (the finder's reuse distance),
 SETTLED_FOR = 20             # ... for this many steps in a row
+SETTLE_AGAIN = 400           # steps a cached foam may take to settle again under a fresh finder
 CACHE = os.path.join(os.path.expanduser("~"), ".cache", "foamsim", "bench")
 CACHE_VERSION = 4            # bump when the model changes what a settled foam is (4: default damping)
 
@@ -58,8 +59,10 @@ def bench_model(n: int):
 def how_still(moves: np.ndarray) -> str:
     """"at rest", "settled" or "moving": what steps with these moves (steps, n) in radii
     show. At rest: no bubble moved REST_MOVE radii in a step. Settled: in every step half
-    the bubbles moved less than CALM_MOVE and none CREEP_MOVE (a few creep on: a soft
-    mode, or a wall the finder decides again now and then)."""
+    the bubbles moved less than CALM_MOVE and none CREEP_MOVE. A few bubbles of a large
+    foam creep on at up to ~3e-5 radii a step: a wall in its ramp is decided again only
+    once a bubble has moved the reuse distance, so its weight lags and then catches up
+    (a small relaxation oscillation), and each catch-up nudges the neighbours."""
     if len(moves) and np.all(moves.max(axis=1) < REST_MOVE):
         return "at rest"
     if len(moves) and np.all((np.median(moves, axis=1) < CALM_MOVE) & (moves.max(axis=1) < CREEP_MOVE)):
@@ -67,26 +70,32 @@ def how_still(moves: np.ndarray) -> str:
     return "moving"
 
 
+def step_until_still(solver, state, max_steps: int):
+    """Step until at rest (one step) or settled (SETTLED_FOR steps in a row), at most
+    ``max_steps``: (state, steps taken)."""
+    radii = solver.model.radii
+    recent, taken = [], 0
+    while taken < max_steps:
+        before = state.p
+        state = solver.step(state)
+        taken += 1
+        recent = (recent + [np.linalg.norm(state.p - before, axis=1) / radii])[-SETTLED_FOR:]
+        if how_still(np.array(recent[-1:])) == "at rest" or (
+                len(recent) == SETTLED_FOR and how_still(np.array(recent)) == "settled"):
+            break
+    return state, taken
+
+
 def settled_state(model, n: int, max_steps: int, use_cache: bool):
-    """A foam of n bubbles stepped until it is at rest (one step) or settled (SETTLED_FOR
-    steps in a row), or for ``max_steps``: (state, steps taken). Cached on disk: settling
-    is not timed."""
+    """A foam of n bubbles stepped until it is at rest or settled (step_until_still), or
+    for ``max_steps``: (state, steps taken). Cached on disk: settling is not timed."""
     path = os.path.join(CACHE, f"settled-v{CACHE_VERSION}-{n}-{max_steps}.npz")
     if use_cache and os.path.exists(path):
         z = np.load(path)
         if z["p"].shape == model.p0.shape:
             state = State(z["p"], z["v"], np.ones(n, bool), float(z["t"]), int(z["step"]))
             return state, int(z["step"])
-    state = initial_state(model)
-    solver = FoamSolver(model)
-    recent = []
-    while state.step < max_steps:
-        before = state.p
-        state = solver.step(state)
-        recent = (recent + [np.linalg.norm(state.p - before, axis=1) / model.radii])[-SETTLED_FOR:]
-        if how_still(np.array(recent[-1:])) == "at rest" or (
-                len(recent) == SETTLED_FOR and how_still(np.array(recent)) == "settled"):
-            break
+    state, _ = step_until_still(FoamSolver(model), initial_state(model), max_steps)
     if use_cache:
         os.makedirs(CACHE, exist_ok=True)
         np.savez(path, p=state.p, v=state.v, t=state.t, step=state.step)
@@ -137,6 +146,11 @@ def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
         sc, model = bench_model(n)
         state, settled_for = settled_state(model, n, settle_steps(n, quick), use_cache=not quick)
         solver = FoamSolver(model)
+        # a fresh finder decides every wall on the present positions, where the settling
+        # run's were up to the reuse distance old: the foam shifts a little and settles
+        # again before it is timed (untimed, counted in the steps it settled)
+        state, again = step_until_still(solver, state, 0 if quick or n > 10_000 else SETTLE_AGAIN)
+        settled_for += again
         box = {"s": state}
         moves = []
 
