@@ -168,6 +168,25 @@ def test_spring_weights_fade_with_the_face_instead_of_switching():
     assert np.all(weights[area >= FACE_RAMP] == 1.0) and np.all(weights[area < FACE_RAMP] < 1.0)
 
 
+def test_spring_of_a_bubble_coming_out_of_another_does_not_jump():
+    """A small sphere inside a large one has no circle of contact and no face: its face
+    weight is 0, as it is just outside, where the disk is tiny (a held pair weighed 1, and
+    the weight jumped to 0 as the sphere came out: a bubble of the 10k bench foam was
+    thrown 0.2 radii in one step). The squeeze rule pushes it out all the while."""
+    from foamcli.sim.contacts import _SpringSet
+    r = np.array([0.06, 0.02])
+    inside = r[0] - r[1]                                    # d below this: sphere 1 held
+    d = inside + np.linspace(-2e-4, 4e-4, 601)              # the ramp is ~1.5e-4 wide here
+    i, j = np.array([0]), np.array([1])
+    weights = np.array([face_weights(np.array([[0, 0, 0], [x, 0, 0]]), r, i, j)[0] for x in d])
+    assert np.all(weights[d < inside] == 0.0)
+    assert weights[-1] == 1.0 and np.max(np.abs(np.diff(weights))) < 0.02   # no jump at the surface
+    for x in d[::60]:
+        p = np.array([[0, 0, 0], [x, 0, 0]])
+        _, _, w = _SpringSet(r, i, j, face_weights(p, r, i, j)).at(p)
+        assert len(w) == 1 and w[0] == 1.0                  # squeezed far below L: pushes in full
+
+
 def test_grown_foam_comes_to_rest():
     """A switched spring has no equilibrium at its switch: under the visible-wall test alone
     a random foam kept ~800 spring changes per 25 steps forever. With springs that fade
