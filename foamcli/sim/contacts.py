@@ -205,7 +205,8 @@ class ContactFinder:
             return None
         rings = self._triangulation.rings()
         cached = self._triples_of
-        if cached is None or cached[0] is not rings or not (cached[1] is key or np.array_equal(cached[1], key)):
+        same_pairs = cached is not None and (cached[1] is key or np.array_equal(cached[1], key))
+        if not same_pairs or cached[0] is not rings:
             triples = power_triples(ref, self.r, i, j, rings=rings)
             self._triples_of = cached = (rings, key, triples, None)
         return cached[2]

@@ -131,8 +131,8 @@ class RegularTriangulation:
         if moved is None:
             verts = None
         else:
-            verts = np.searchsorted(self.points, moved)
-            verts = verts[(verts < len(self.points)) & (self.points[np.minimum(verts, len(self.points) - 1)] == moved)]
+            at = np.minimum(np.searchsorted(self.points, moved), len(self.points) - 1)
+            verts = at[self.points[at] == moved]            # the moved bubbles that are points
             if not len(verts):
                 return True
         if np.any(np.sum((p[self.points] - centre) ** 2, axis=1) >= room ** 2):
