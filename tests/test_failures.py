@@ -210,8 +210,10 @@ def test_full_disk_leaves_nothing_under_the_final_name(small_scene, tmp_path, na
 
 
 # --- interruption ---------------------------------------------------------------------------
-LONG = SMALL.replace("steps: 60", "steps: 600")       # 301 frames: a few seconds to render
-LONG_FRAMES = 301
+# 601 frames, ~3 s to render: long enough that a render on a busy machine is still running
+# when the signal lands (301 frames finished first once, with another job on both cores)
+LONG = SMALL.replace("steps: 60", "steps: 1200")
+LONG_FRAMES = 601
 
 
 def _wait_until(ready, proc, timeout=60.0):
