@@ -73,15 +73,14 @@ def how_still(moves: np.ndarray) -> str:
 def step_until_still(solver, state, max_steps: int):
     """Step until at rest (one step) or settled (SETTLED_FOR steps in a row), at most
     ``max_steps``: (state, steps taken)."""
-    radii = solver.model.radii
-    recent, taken = [], 0
+    calm = taken = 0
     while taken < max_steps:
         before = state.p
         state = solver.step(state)
         taken += 1
-        recent = (recent + [np.linalg.norm(state.p - before, axis=1) / radii])[-SETTLED_FOR:]
-        if how_still(np.array(recent[-1:])) == "at rest" or (
-                len(recent) == SETTLED_FOR and how_still(np.array(recent)) == "settled"):
+        still = how_still(np.linalg.norm(state.p - before, axis=1)[None] / solver.model.radii)
+        calm = calm + 1 if still != "moving" else 0
+        if still == "at rest" or calm >= SETTLED_FOR:
             break
     return state, taken
 
@@ -104,8 +103,9 @@ def settled_state(model, n: int, max_steps: int, use_cache: bool):
 
 def settle_steps(n: int, quick: bool) -> int:
     """The most steps a bench foam of n bubbles settles before it is timed (not timed
-    themselves): 1,000 bubbles settle in some 500 steps, 10,000 in some 800 (~10 minutes),
-    and 100,000 would take hours, so it is timed after SETTLE_STEPS_LARGE, still moving."""
+    themselves): 1,000 bubbles settle in some 400 steps, 10,000 within the 1,500 (~10
+    minutes), and 100,000 would take hours, so it is timed after SETTLE_STEPS_LARGE, still
+    moving."""
     if n <= 1:
         return 0
     return 20 if quick else (MAX_SETTLE_STEPS if n <= 10_000 else SETTLE_STEPS_LARGE)

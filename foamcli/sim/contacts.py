@@ -63,7 +63,7 @@ class ContactFinder:
         self._triangulation = None
         self._ring_sig = None
         self._ring_hash = None
-        self._triples_of = None      # (rings, pair keys, their triples, their signature)
+        self._triples_of = None      # (rings, pair keys, their triples, their signatures)
         self.list_builds = 0
         self.visibility_evaluations = 0
 
@@ -144,9 +144,8 @@ class ContactFinder:
         self._vis_source = pairs
         if self._vis_pairs is None:
             self._vis_p = p.copy()
-            triples = self._triples(p, alive, i, j, None, key)
+            triples, self._ring_sig = self._triples(p, alive, i, j, None, key)
             weight = face_weights(p, self.r, i, j, triples=triples)
-            self._ring_sig = self._signature(triples, len(i), key)
             self.visibility_evaluations += 1
         else:
             tau = REUSE_DISTANCE * float(self.r.min())
@@ -167,18 +166,19 @@ class ContactFinder:
                 self._vis_p[dirty] = p[dirty]
                 ref = self._vis_p
                 adj = None
-                triples = self._triples(ref, alive, i, j, np.flatnonzero(dirty), key)
+                triples, now = self._triples(ref, alive, i, j, np.flatnonzero(dirty), key)
                 if triples is None:
                     adj = _adjacency(i, j, n)
                     near_dirty = adj @ dirty.astype(np.int8) > 0
                     need = dirty[i] | dirty[j] | (near_dirty[i] & near_dirty[j]) | new
                 else:
                     q, k, adjacent = triples
-                    now = self._signature(triples, len(i), key)
                     moved = dirty[i] | dirty[j]
                     cut_moved = np.bincount(q, weights=dirty[k], minlength=len(i)) > 0
                     # a pair that is no edge has no face (weight 0) while its ring stays empty
-                    need = new | np.any(now != sig, axis=1) | (adjacent & (moved | cut_moved))
+                    need = new | (adjacent & (moved | cut_moved))
+                    if now is not sig:                  # the rings or the pairs changed
+                        need |= np.any(now != sig, axis=1)
                     sig = now
                 need = np.flatnonzero(need)
                 if len(need):
@@ -193,42 +193,34 @@ class ContactFinder:
         return self._springs_of.at(p)
 
     def _triples(self, ref, alive, i, j, moved, key):
-        """power_triples for all the pairs at the reference positions, from the
-        triangulation kept across steps (``moved``: the bubbles renewed since it was last
-        made regular, None: any); None for a small foam (POWER_MIN_BUBBLES) or where
-        there is no triangulation. Kept while neither the rings nor the pairs change."""
-        if len(self.r) < POWER_MIN_BUBBLES:
-            return None
-        if self._triangulation is None:
-            self._triangulation = RegularTriangulation(self.r)
-        if not self._triangulation.update(ref, np.flatnonzero(alive), moved):
-            return None
-        rings = self._triangulation.rings()
-        cached = self._triples_of
-        same_pairs = cached is not None and (cached[1] is key or np.array_equal(cached[1], key))
-        if not same_pairs or cached[0] is not rings:
-            triples = power_triples(ref, self.r, i, j, rings=rings)
-            self._triples_of = cached = (rings, key, triples, None)
-        return cached[2]
+        """(power_triples for all the pairs at the reference positions, their rings'
+        signatures (m, 3)) from the triangulation kept across steps (``moved``: the
+        bubbles renewed since it was last made regular, None: any); (None, NaN rows) for
+        a small foam (POWER_MIN_BUBBLES) or where there is no triangulation. Both are kept
+        while neither the rings nor the pairs change.
 
-    def _signature(self, triples, m: int, key):
-        """Which bubbles ring each pair's edge, as (m, 3) numbers: the count and two sums
-        of random integers below 2^20 per bubble (exact in floats, in any order); NaN
-        rows where the overlap graph is used."""
-        if triples is None:
-            return np.full((m, 3), np.nan)
-        cached = self._triples_of
-        if cached[2] is triples and cached[3] is not None:
-            return cached[3]
+        A signature is the ring's count and two sums of random integers below 2^20 per
+        bubble: exact in floats, whatever the order, so equal rings give equal rows."""
+        if len(self.r) >= POWER_MIN_BUBBLES:
+            if self._triangulation is None:
+                self._triangulation = RegularTriangulation(self.r)
+            if self._triangulation.update(ref, np.flatnonzero(alive), moved):
+                rings = self._triangulation.rings()
+                cached = self._triples_of
+                if (cached is None or cached[0] is not rings
+                        or not (cached[1] is key or np.array_equal(cached[1], key))):
+                    triples = power_triples(ref, self.r, i, j, rings=rings)
+                    self._triples_of = cached = (rings, key, triples, self._signature(triples, len(i)))
+                return cached[2], cached[3]
+        return None, np.full((len(i), 3), np.nan)
+
+    def _signature(self, triples, m: int):
         if self._ring_hash is None:
             self._ring_hash = np.random.default_rng(0).integers(0, 2 ** 20, (2, len(self.r))).astype(float)
         q, k, _ = triples
-        sig = np.stack([np.bincount(q, minlength=m).astype(float),
-                        np.bincount(q, weights=self._ring_hash[0, k], minlength=m),
-                        np.bincount(q, weights=self._ring_hash[1, k], minlength=m)], axis=1)
-        if cached[2] is triples:
-            self._triples_of = cached[:3] + (sig,)
-        return sig
+        return np.stack([np.bincount(q, minlength=m).astype(float),
+                         np.bincount(q, weights=self._ring_hash[0, k], minlength=m),
+                         np.bincount(q, weights=self._ring_hash[1, k], minlength=m)], axis=1)
 
 
 class _SpringSet:
