@@ -151,6 +151,7 @@ def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
         # again before it is timed (untimed, counted in the steps it settled)
         state, again = step_until_still(solver, state, 0 if quick or n > 10_000 else SETTLE_AGAIN)
         settled_for += again
+        history = list(solver.past.changes)          # CG's starting guesses at ``state``
         box = {"s": state}
         moves = []
 
@@ -166,10 +167,14 @@ def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
                "median_move": float(np.median(timed)), "cg_iterations": solver.last.cg_iterations,
                "contacts": solver.last.contacts}
         # the floor a foam at rest reaches: steps from one state, so every contact decision
-        # and the matrix layout are reused (what the settling foam still re-decides is the rest)
+        # and the matrix layout are reused (what the settling foam still re-decides is the
+        # rest); each from the state's own past solutions, or CG would start at the answer
         resting = FoamSolver(model)
-        row["sim_resting_steps_per_s"] = _rate(lambda: resting.step(state), min_time,
-                                               50 if n < 10_000 else 10)
+
+        def rest_step():
+            resting.past.changes[:] = history
+            resting.step(state)
+        row["sim_resting_steps_per_s"] = _rate(rest_step, min_time, 50 if n < 10_000 else 10)
         if n <= THESIS_METHOD_LIMIT:
             tbox = {"s": state}
 

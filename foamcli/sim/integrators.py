@@ -19,7 +19,7 @@ from ..errors import SimulationError
 from .contacts import ContactFinder
 from .forces import Springs, anchor_forces, damping_forces, degrees, laplacian_weights
 from .model import Model, State
-from .system import BlockAssembler, solve
+from .system import BlockAssembler, PastSolutions, solve
 
 INTEGRATORS = ("backward-euler", "thesis", "symplectic-euler")
 RUNAWAY = 100.0     # a bubble that moves this many radii in one step has diverged
@@ -52,6 +52,7 @@ class FoamSolver:
         self.last = StepReport(0, 0, 0.0)
         self.pairs = (np.zeros(0, int), np.zeros(0, int))
         self._scratch = None          # (m, 3, 3) spring blocks, see _blocks
+        self.past = PastSolutions()   # CG's starting guesses
 
     def _blocks(self, m: int) -> np.ndarray:
         """A (m, 3, 3) scratch array, reused while the spring count stays: a fresh 50 MB
@@ -137,7 +138,7 @@ class FoamSolver:
             A, rhs, diag = self.build_system(state)
             alive = m.spawn <= state.t + 1e-9 * h
             x, info = solve(A, rhs, v.ravel(), prm.solver, prm.rtol, prm.max_iter,
-                            prm.preconditioner, diag)
+                            prm.preconditioner, diag, self.past)
             iterations, residual = info.iterations, info.residual
             self.cg_iterations += iterations
             if not info.converged:
