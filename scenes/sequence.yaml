@@ -5,7 +5,9 @@ simulation:
   dt: 0.01
   steps: 600
   gravity: false
-  damping: {viscous: 0.0001, laplacian: 0.3}   # light viscous drag: bubbles coast in
+  # light viscous drag: bubbles coast in. Strong film (Laplacian) damping takes up the snap
+  # of each arrival: at 0.3 an accurate solve threw a bubble out of the cluster
+  damping: {viscous: 0.0001, laplacian: 4.0}
 bubbles:
   # pairs from opposite sides, so the cluster gathers in place (no net momentum)
   - {position: [0.0, 0.0, 0.0], radius: 0.05}
