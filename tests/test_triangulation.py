@@ -34,14 +34,16 @@ def settling_foam():
 
 def test_flipped_triangulation_is_the_one_qhull_builds(settling_foam):
     """Step by step, the triangulation repaired by flips has the same edges and rings as
-    one built from scratch, and it was repaired (flips), not just built again."""
+    one built from scratch with the same ghosts, and it was repaired (flips), not just
+    built again. (Ghosts elsewhere may change triangles whose power vertex lies outside
+    the spheres, which bound no face.)"""
     r, frames = settling_foam
     points = np.arange(len(r))
     kept = RegularTriangulation(r)
     for p in frames:
         assert kept.update(p, points)
         fresh = RegularTriangulation(r)
-        assert fresh.build(p, points)
+        assert fresh.build(p, points, ghosts=kept.ghosts)
         assert ring_set(kept) == ring_set(fresh)
     assert kept.flips > 20
     assert kept.builds < len(frames) // 4, kept.why
@@ -62,7 +64,7 @@ def test_a_bubble_without_a_power_cell_is_tracked():
         p[0] = (p[1] + p[2]) / 2 + step * 0.004 * np.array([1.0, 0.5, 0.2])
         assert tri.update(p, points)
         fresh = RegularTriangulation(r)
-        fresh.build(p, points)
+        assert fresh.build(p, points, ghosts=tri.ghosts)
         assert ring_set(tri) == ring_set(fresh)
         assert (0 in tri.redundant) == (0 in fresh.redundant)
     assert 0 not in tri.redundant
@@ -86,3 +88,29 @@ def test_incremental_face_weights_equal_fresh_ones(settling_foam):
         np.testing.assert_allclose(finder._weights, fresh, rtol=0, atol=1e-12)
     assert finder._triangulation.flips > 0
     assert finder.visibility_evaluations == 25
+
+
+def test_springs_with_carried_near_scan_equal_fresh_ones(settling_foam):
+    """When only weights change, the spring set keeps its scan for squeezed pairs
+    (_SpringSet.with_faces): what it hands out must equal a freshly built set's."""
+    from foamcli.sim.contacts import _SpringSet
+    r, frames = settling_foam
+    p = frames[-1].copy()
+    alive = np.ones(len(r), bool)
+    finder = ContactFinder(r)
+    finder.springs(p, alive)
+    rng = np.random.default_rng(3)
+    carried = 0
+    for _ in range(20):
+        # a few bubbles moved past the reuse distance, too little to change which overlap
+        moved = rng.choice(len(r), 8, replace=False)
+        p[moved] += rng.normal(0.0, 2e-3 * r.min(), (8, 3))
+        before = (finder._springs_of, finder._vis_pairs)
+        i, j, w = finder.springs(p, alive)
+        kept = finder._springs_of
+        if before[0] is not None and kept is not before[0] and finder._vis_pairs is before[1]:
+            carried += 1
+        fresh = _SpringSet(r, kept.i, kept.j, finder._weights).at(p)
+        for got, want in zip((i, j, w), fresh):
+            np.testing.assert_array_equal(got, want)
+    assert carried > 5

@@ -77,8 +77,10 @@ class RegularTriangulation:
 
     # -- building ----------------------------------------------------------------------
 
-    def build(self, p: np.ndarray, points: np.ndarray, why: str = "first") -> bool:
-        """Triangulate from scratch (qhull). False when qhull cannot (degenerate points)."""
+    def build(self, p: np.ndarray, points: np.ndarray, why: str = "first", ghosts=None) -> bool:
+        """Triangulate from scratch (qhull). False when qhull cannot (degenerate points).
+        ``ghosts``: (4, 3) corners to use instead of new ones around the points (they decide
+        the tetrahedra outside the spheres, so only equal ghosts give equal rings)."""
         self.why[why] = self.why.get(why, 0) + 1
         self.points = np.asarray(points)
         self._rings = self._inner = None
@@ -89,7 +91,8 @@ class RegularTriangulation:
         centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
         reach = float(np.max(np.linalg.norm(pts - centre, axis=1))) + 4.0 * float(self.r[self.points].max())
         # a regular tetrahedron whose inscribed sphere holds the foam with room to move
-        self.ghosts = centre + 3.0 * (1.0 + GHOST_MARGIN) * reach * _TETRAHEDRON
+        self.ghosts = (centre + 3.0 * (1.0 + GHOST_MARGIN) * reach * _TETRAHEDRON
+                       if ghosts is None else np.array(ghosts, dtype=float))
         self._room = (centre, (1.0 + GHOST_MARGIN) * reach)
         x = self._coords(p)
         centre = x.mean(axis=0)
