@@ -142,6 +142,7 @@ class ContactFinder:
         # overlapping() hands back the very same arrays while the overlaps are unchanged
         key = self._vis_pairs if pairs is self._vis_source else i * n + j
         self._vis_source = pairs
+        need = None                                     # the pairs decided again, if any
         if self._vis_pairs is None:
             self._vis_p = p.copy()
             triples, self._ring_sig = self._triples(p, alive, i, j, None, key)
@@ -187,8 +188,10 @@ class ContactFinder:
                                                 third="overlap" if triples is None else "auto")
                     self.visibility_evaluations += 1
             self._ring_sig = sig
-        if weight is not self._weights or key is not self._vis_pairs or self._springs_of is None:
+        if self._springs_of is None or key is not self._vis_pairs:
             self._springs_of = _SpringSet(self.r, i, j, weight)
+        elif weight is not self._weights:               # the same pairs, some weights new
+            self._springs_of = self._springs_of.with_faces(weight, need)
         self._vis_pairs, self._weights = key, weight
         return self._springs_of.at(p)
 
@@ -245,6 +248,29 @@ class _SpringSet:
         self._near_p = None
         self._faces_only = None
         self._mask = None
+
+    def with_faces(self, face, changed):
+        """This set with new face weights ``face`` where ``changed`` (indices; None: any):
+        the near scan is carried over, so that deciding a few walls again does not scan
+        every soft pair again (~8 ms at 10k bubbles)."""
+        new = _SpringSet.__new__(_SpringSet)
+        new.i, new.j, new.face, new.rest, new.margin = self.i, self.j, face, self.rest, self.margin
+        soft = face < 1.0
+        new.soft = np.flatnonzero(soft)
+        new._near_p = None
+        if changed is not None and self._near_p is not None:
+            near = np.zeros(len(face), bool)
+            near[self._near_soft] = True
+            near[changed] = False
+            c = changed[soft[changed]]
+            length = np.linalg.norm(self._near_p[self.j[c]] - self._near_p[self.i[c]], axis=1)
+            near[c[length < self.rest[c] + self.margin]] = True
+            new._near_soft, new._near_p = np.flatnonzero(near & soft), self._near_p
+        new._faces_only = None
+        new._mask = self._mask          # at() keeps its pair arrays while the springs are the same
+        if self._mask is not None:
+            new._pairs = self._pairs
+        return new
 
     def _near(self, p):
         """The soft pairs that may be squeezed: those within ``margin`` of their rest length,

@@ -30,15 +30,18 @@ class Springs:
         self.weight = np.ones(len(i)) if weight is None else np.asarray(weight, float)
         self.rest = rest_length(radii[i], radii[j])                 # L_ij (5.2)
         d = p[j] - p[i]
-        length = np.linalg.norm(d, axis=1)
+        length = np.sqrt(np.einsum("ij,ij->i", d, d))
         tiny = length < COINCIDENT * self.rest
+        span = length
         # coincident centres: the direction is undefined; pick a fixed one per pair so that
         # the pair is pushed apart along a reproducible axis instead of producing NaN
         if tiny.any():
             a, b = i[tiny], j[tiny]
             d[tiny] = np.stack([np.ones(len(a)), 0.5 * np.sin(a + 2.0 * b), 0.5 * np.cos(a - b)], 1)
+            span = length.copy()
+            span[tiny] = np.linalg.norm(d[tiny], axis=1)
         self.length = np.where(tiny, COINCIDENT * self.rest, length)
-        self.n = d / np.linalg.norm(d, axis=1, keepdims=True)
+        self.n = d / span[:, None]
         self.coincident = tiny
 
     def energy(self, k_s: float) -> float:
