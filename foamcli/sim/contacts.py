@@ -94,23 +94,28 @@ class ContactFinder:
         """Pairs (i < j) of alive bubbles with |p_j - p_i| < r_i + r_j, sorted.
 
         Exact every call, but cheap while a foam rests: after a full pass, only candidates
-        within OVERLAP_MARGIN of touching can change until some bubble has moved half of it.
+        within OVERLAP_MARGIN of touching can change until some bubble has moved half of
+        it, and of those only the ones whose gap was under twice the farthest move since.
         """
         i, j = self.candidates(p, alive)
         margin = OVERLAP_MARGIN * float(self.r.min()) if len(self.r) else 0.0
         ov = self._overlap
-        if ov is None or ov["build"] != self.list_builds or \
-                np.max(np.sum((p - ov["p"]) ** 2, axis=1), initial=0.0) > (0.5 * margin) ** 2:
+        moved2 = (np.max(np.sum((p - ov["p"]) ** 2, axis=1), initial=0.0)
+                  if ov is not None and ov["build"] == self.list_builds else np.inf)
+        if moved2 > (0.5 * margin) ** 2:
             touch = self.r[i] + self.r[j]
             gap = np.sqrt(np.sum((p[j] - p[i]) ** 2, axis=1)) - touch
             keep = gap < 0.0
             near = np.flatnonzero(np.abs(gap) < margin)
+            near = near[np.argsort(np.abs(gap[near]))]           # nearest to touching first
             self._overlap = ov = {"build": self.list_builds, "p": p.copy(), "keep": keep,
-                                  "near": near, "touch2": touch[near] ** 2,
-                                  "pairs": (i[keep], j[keep])}
+                                  "near": near, "slack": np.abs(gap[near]),
+                                  "touch2": touch[near] ** 2, "pairs": (i[keep], j[keep])}
             return ov["pairs"]
-        near = ov["near"]
-        now = np.sum((p[j[near]] - p[i[near]]) ** 2, axis=1) < ov["touch2"]
+        # a gap changes by at most the two ends' moves
+        k = int(np.searchsorted(ov["slack"], 2.0 * np.sqrt(moved2), side="right"))
+        near = ov["near"][:k]
+        now = np.sum((p[j[near]] - p[i[near]]) ** 2, axis=1) < ov["touch2"][:k]
         if not np.array_equal(now, ov["keep"][near]):
             ov["keep"][near] = now
             ov["pairs"] = (i[ov["keep"]], j[ov["keep"]])
@@ -246,8 +251,9 @@ class _SpringSet:
         self.soft = np.flatnonzero(face < 1.0)                 # where squeezing can add
         self.margin = OVERLAP_MARGIN * float(r.min())
         self._near_p = None
+        self._faces = None
         self._faces_only = None
-        self._mask = None
+        self._extra = None
 
     def with_faces(self, face, changed):
         """This set with new face weights ``face`` where ``changed`` (indices; None: any):
@@ -259,29 +265,35 @@ class _SpringSet:
         new.soft = np.flatnonzero(soft)
         new._near_p = None
         if changed is not None and self._near_p is not None:
-            near = np.zeros(len(face), bool)
-            near[self._near_soft] = True
-            near[changed] = False
+            old, old_slack = self._near_soft, self._near_slack
+            stay = soft[old] & ~np.isin(old, changed, assume_unique=True)
             c = changed[soft[changed]]
-            length = np.linalg.norm(self._near_p[self.j[c]] - self._near_p[self.i[c]], axis=1)
-            near[c[length < self.rest[c] + self.margin]] = True
-            new._near_soft, new._near_p = np.flatnonzero(near & soft), self._near_p
+            slack = np.linalg.norm(self._near_p[self.j[c]] - self._near_p[self.i[c]], axis=1) - self.rest[c]
+            c, slack = c[slack < self.margin], slack[slack < self.margin]
+            near = np.concatenate([old[stay], c])
+            slack = np.concatenate([old_slack[stay], slack])
+            order = np.argsort(slack, kind="stable")
+            new._near_soft, new._near_slack, new._near_p = near[order], slack[order], self._near_p
+        new._faces = None
         new._faces_only = None
-        new._mask = self._mask          # at() keeps its pair arrays while the springs are the same
-        if self._mask is not None:
-            new._pairs = self._pairs
+        new._extra = None
         return new
 
     def _near(self, p):
-        """The soft pairs that may be squeezed: those within ``margin`` of their rest length,
-        found again only once some bubble has moved half of it (as overlapping() does)."""
-        if self._near_p is None or \
-                np.max(np.sum((p - self._near_p) ** 2, axis=1), initial=0.0) > (0.5 * self.margin) ** 2:
+        """The soft pairs that may be squeezed: those within ``margin`` of their rest length
+        at the last full scan (made again once some bubble has moved half of it), and of
+        those only the ones whose length was under rest + twice the farthest move since."""
+        moved2 = (np.max(np.sum((p - self._near_p) ** 2, axis=1), initial=0.0)
+                  if self._near_p is not None else np.inf)
+        if moved2 > (0.5 * self.margin) ** 2:
             s = self.soft
-            length = np.linalg.norm(p[self.j[s]] - p[self.i[s]], axis=1)
-            self._near_soft = s[length < self.rest[s] + self.margin]
+            slack = np.linalg.norm(p[self.j[s]] - p[self.i[s]], axis=1) - self.rest[s]
+            s, slack = s[slack < self.margin], slack[slack < self.margin]
+            order = np.argsort(slack, kind="stable")
+            self._near_soft, self._near_slack = s[order], slack[order]
             self._near_p = p.copy()
-        return self._near_soft
+            moved2 = 0.0
+        return self._near_soft[:int(np.searchsorted(self._near_slack, 2.0 * np.sqrt(moved2), side="right"))]
 
     def at(self, p):
         """(i, j, weights) of the springs at positions p, sorted like the pairs."""
@@ -289,19 +301,24 @@ class _SpringSet:
         length = np.linalg.norm(p[self.j[s]] - p[self.i[s]], axis=1)
         x = np.clip((self.rest[s] - length) / (SQUEEZE * self.rest[s]), 0.0, 1.0)
         on = np.flatnonzero(x > 0.0)
+        if self._faces is None:
+            self._faces = np.flatnonzero(self.face > 0.0)      # the springs on a face
         if len(on) == 0:                     # the common case: nothing squeezed
             if self._faces_only is None:
-                mask = self.face > 0.0
-                self._faces_only = (self.i[mask], self.j[mask], self.face[mask])
+                f = self._faces
+                self._faces_only = (self.i[f], self.j[f], self.face[f])
             return self._faces_only
-        x, q = x[on], s[on]
-        weight = self.face.copy()
-        weight[q] = 1.0 - (1.0 - weight[q]) * (1.0 - x * x * (3.0 - 2.0 * x))
-        mask = weight > 0.0
-        if self._mask is None or not np.array_equal(mask, self._mask):
+        order = np.argsort(s[on])            # s runs nearest first; springs run by pair
+        x, q = x[on][order], s[on][order]
+        extra = q[self.face[q] == 0.0]       # squeezed, with no face: springs of their own
+        if self._extra is None or not np.array_equal(extra, self._extra):
             # the same pair arrays while the same springs exist (the assembler checks identity)
-            self._mask, self._pairs = mask, (self.i[mask], self.j[mask])
-        return self._pairs[0], self._pairs[1], weight[mask]
+            idx = np.insert(self._faces, np.searchsorted(self._faces, extra), extra)
+            self._extra, self._idx, self._pairs = extra, idx, (self.i[idx], self.j[idx])
+        weight = self.face[self._idx]
+        at = np.searchsorted(self._idx, q)
+        weight[at] = 1.0 - (1.0 - weight[at]) * (1.0 - x * x * (3.0 - 2.0 * x))
+        return self._pairs[0], self._pairs[1], weight
 
 
 def _adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:
