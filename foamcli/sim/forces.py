@@ -24,11 +24,12 @@ class Springs:
     """Geometry of the springs at one configuration: directions, lengths, rest lengths."""
 
     def __init__(self, p: np.ndarray, radii: np.ndarray, i: np.ndarray, j: np.ndarray,
-                 weight: np.ndarray | None = None):
-        # weight (m,): each spring's share of k_s (contacts.face_weights; 1 = the thesis)
+                 weight: np.ndarray | None = None, rest: np.ndarray | None = None):
+        # weight (m,): each spring's share of k_s (contacts.face_weights; 1 = the thesis);
+        # rest: the rest lengths where the caller has them
         self.i, self.j = i, j
         self.weight = np.ones(len(i)) if weight is None else np.asarray(weight, float)
-        self.rest = rest_length(radii[i], radii[j])                 # L_ij (5.2)
+        self.rest = rest_length(radii[i], radii[j]) if rest is None else rest   # L_ij (5.2)
         d = p[j] - p[i]
         length = np.sqrt(np.einsum("ij,ij->i", d, d))
         tiny = length < COINCIDENT * self.rest

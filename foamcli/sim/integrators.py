@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import SimulationError
 from .contacts import ContactFinder
+from .formations import rest_length
 from .forces import Springs, anchor_forces, damping_forces, degrees, laplacian_weights
 from .model import Model, State
 from .system import BlockAssembler, PastSolutions, solve
@@ -53,6 +54,7 @@ class FoamSolver:
         self.pairs = (np.zeros(0, int), np.zeros(0, int))
         self._scratch = None          # (m, 3, 3) spring blocks, see _blocks
         self.past = PastSolutions()   # CG's starting guesses
+        self._terms = None            # see _pair_terms
 
     def _blocks(self, m: int) -> np.ndarray:
         """A (m, 3, 3) scratch array, reused while the spring count stays: a fresh 50 MB
@@ -60,6 +62,21 @@ class FoamSolver:
         if self._scratch is None or len(self._scratch) != m:
             self._scratch = np.empty((m, 3, 3))
         return self._scratch
+
+    def _pair_terms(self, i: np.ndarray, j: np.ndarray) -> dict:
+        """What depends on the spring pairs alone, (m,) or (n,): rest lengths, degrees |O_i|,
+        the normalised Laplacian's weights and their sums per bubble. Kept while the finder
+        hands back the same pair arrays (it does while the springs are the same)."""
+        cached = self._terms
+        if cached is not None and cached["i"] is i and cached["j"] is j:
+            return cached
+        n = self.model.n
+        deg = degrees(i, j, n)
+        lap = laplacian_weights(i, j, deg) if len(i) else np.zeros(0)
+        lap_sum = np.bincount(i, weights=lap, minlength=n) + np.bincount(j, weights=lap, minlength=n)
+        self._terms = {"i": i, "j": j, "deg": deg, "lap": lap, "lap_sum": lap_sum,
+                       "rest": rest_length(self.model.radii[i], self.model.radii[j])}
+        return self._terms
 
     # -- forces ----------------------------------------------------------------------
     def active_anchors(self, alive: np.ndarray, t: float):
@@ -87,7 +104,7 @@ class FoamSolver:
         alive = m.spawn <= state.t + 1e-9 * prm.dt
         i, j, w = self.finder.springs(state.p, alive)
         self.pairs = (i, j)
-        springs = Springs(state.p, m.radii, i, j, w)
+        springs = Springs(state.p, m.radii, i, j, w, rest=self._pair_terms(i, j)["rest"])
         a_idx, a_pt, a_k = self.active_anchors(alive, state.t)
         f = springs.forces(prm.stiffness, n) + anchor_forces(state.p, a_idx, a_pt, a_k, n)
         f += m.masses[:, None] * prm.gravity[None, :]
@@ -98,7 +115,8 @@ class FoamSolver:
         m, prm = self.model, self.model.params
         h, n = prm.dt, m.n
         alive, (i, j), springs, f = self.forces(state)
-        deg = degrees(i, j, n)
+        terms = self._pair_terms(i, j)
+        deg, w, lap_sum = terms["deg"], terms["lap"], terms["lap_sum"]
         damp = (prm.c_vis + prm.c_lap * (deg > 0)) * alive
         a_idx, _, a_k = self.active_anchors(alive, state.t)
         k_frame = np.bincount(a_idx, weights=a_k, minlength=n)
@@ -106,14 +124,12 @@ class FoamSolver:
         # diagonal (m + h c_i + h² k_frame) I + h² Σ_j K_ij   (5.14-5.16), built from
         # K = a I + b n nᵀ without (m, 3, 3) temporaries: a 100k foam has 660k springs
         iso, along = springs.stiffness_parts(prm.stiffness, clamped=prm.jacobian == "clamped")
-        w = laplacian_weights(i, j, deg) if len(i) else np.zeros(0)
         off = self._blocks(len(i))                       # -h² b n nᵀ, into a reused buffer
         np.multiply(springs.n[:, :, None], springs.n[:, None, :], out=off)
         off *= (-h * h * along)[:, None, None]
         off_iso = h * prm.c_lap * w + h * h * iso
         off.reshape(-1, 9)[:, ::4] -= off_iso[:, None]
         # h² Σ_j K_ij = -Σ_j off_ij - h c_lap Σ_j w_ij I
-        lap_sum = np.bincount(i, weights=w, minlength=n) + np.bincount(j, weights=w, minlength=n)
         diag = -self.assembler.spring_sums(n, i, j, off)
         diag.reshape(-1, 9)[:, ::4] += (m.masses + h * damp + h * h * k_frame
                                         - h * prm.c_lap * lap_sum)[:, None]
