@@ -19,6 +19,8 @@ def test_report_has_the_four_sections(report):
     assert m["cores"] >= 1 and m["cpu"]
     assert m["gl"]["renderer"] and m["gl"]["version"]
     assert m["packages"]["numpy"] != "missing"
+    # one pass over 32 MB takes between a microsecond and a second on any real machine
+    assert 1e-3 < m["memory_pass_ms"]["start"] < 1e3 and 1e-3 < m["memory_pass_ms"]["end"] < 1e3
 
 
 def test_timing_rows_are_complete(report):

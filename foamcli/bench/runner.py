@@ -6,7 +6,7 @@ import json
 import os
 import time
 
-from .machine import machine_info
+from .machine import machine_info, memory_pass_ms
 
 
 def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, echo) -> dict:
@@ -21,6 +21,7 @@ def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, 
             log(f"  (no GL: drawing is not timed) {str(exc).splitlines()[0]}")
     report = {"machine": machine_info(with_gl=ctx is not None), "quick": quick,
               "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+    report["machine"]["memory_pass_ms"] = {"start": memory_pass_ms()}
     if "timing" in sections:
         from .timing import THESIS_HARDWARE, run_timing
         report["timing"] = {"thesis_hardware": THESIS_HARDWARE, "rows": run_timing(quick, ctx, echo=log)}
@@ -30,6 +31,7 @@ def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, 
     if "stability" in sections:
         from .stability import run_stability
         report["stability"] = run_stability(quick, echo=log)
+    report["machine"]["memory_pass_ms"]["end"] = memory_pass_ms()
     if as_json:
         echo(json.dumps(report, indent=1, default=_plain))
     else:
@@ -117,6 +119,12 @@ def markdown(report, figures=()) -> str:
              f"({gl.get('version', '–')}); Python {m['python']}, numpy {m['packages'].get('numpy')}, "
              f"scipy {m['packages'].get('scipy')}, moderngl {m['packages'].get('moderngl')}. "
              f"Run {report['started']}{' (quick)' if report['quick'] else ''}.", ""]
+    mem = m.get("memory_pass_ms")
+    if mem:
+        lines += [f"Memory speed while it ran (one pass over 32 MB, best of 20): "
+                  f"{_fmt(mem.get('start'))} ms at the start, {_fmt(mem.get('end'))} ms at the end. "
+                  "The simulation is memory bound: its steps/s follow this figure, which on a "
+                  "shared machine moves from hour to hour, so runs compare only beside it.", ""]
     if "timing" in report:
         lines += ["## Timing", "",
                   "Frames per second in the thesis's form (model.md §6): the simulation alone "
