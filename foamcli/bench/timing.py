@@ -151,7 +151,7 @@ def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
         # again before it is timed (untimed, counted in the steps it settled)
         state, again = step_until_still(solver, state, 0 if quick or n > 10_000 else SETTLE_AGAIN)
         settled_for += again
-        history = list(solver.past.changes)          # CG's starting guesses at ``state``
+        history = (list(solver.past.changes), solver.past.resting)   # CG's past at ``state``
         box = {"s": state}
         moves = []
 
@@ -172,7 +172,7 @@ def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
         resting = FoamSolver(model)
 
         def rest_step():
-            resting.past.changes[:] = history
+            resting.past.changes[:], resting.past.resting = history
             resting.step(state)
         row["sim_resting_steps_per_s"] = _rate(rest_step, min_time, 50 if n < 10_000 else 10)
         if n <= THESIS_METHOD_LIMIT:

@@ -161,19 +161,26 @@ class PastSolutions:
     the start in base + span V nearest the answer in A's norm (projection onto previous
     solutions, Fischer 1998). It can never start further from the answer than base does,
     and where velocities change smoothly from step to step, as in a settling foam, it
-    starts near it: 1000 bubbles at rest, 32 -> 12 iterations, for KEEP more products.
-    The stopping test is unchanged: ||r|| <= rtol ||b||.
+    starts near it: 1000 bubbles at rest, 32 -> 5-12 iterations, for KEEP more products.
+    Where it misses (MISS), it rests for REST steps. The stopping test is unchanged:
+    ||r|| <= rtol ||b||.
     """
 
     KEEP = 2
+    MISS = 0.9        # a start that leaves this share of base's residual or more is a miss,
+    REST = 4          # ... after which this many steps start from base, saving KEEP products
 
     def __init__(self):
         self.changes: list[np.ndarray] = []
+        self.resting = 0          # steps left that start from base (after a miss)
 
     def start(self, matvec, b: np.ndarray, base: np.ndarray):
         """(x0, b - A x0)."""
         r = b - matvec(base)
         V = [c for c in self.changes if len(c) == len(b)]
+        if self.resting > 0:
+            self.resting -= 1
+            return base, r
         if not V:
             return base, r
         AV = [matvec(c) for c in V]
@@ -188,10 +195,14 @@ class PastSolutions:
         lam, Q = np.linalg.eigh(Gs)
         keep = lam > 1e-10 * lam.max()
         c = (Q[:, keep] @ ((Q[:, keep].T @ (g[use] / s)) / lam[keep])) / s
-        x0, r0 = base.copy(), r
+        x0, r0 = base.copy(), r.copy()
         for ck, u, w in zip(c, (v for v, k in zip(V, use) if k), (w for w, k in zip(AV, use) if k)):
             x0 += ck * u
             r0 -= ck * w
+        # where velocities jump (walls decided again in a large foam, a foam still moving
+        # fast) the past does not help: stop paying its products for a while
+        if _dot_product(r0, r0) >= self.MISS ** 2 * _dot_product(r, r):
+            self.resting = self.REST
         return x0, r0
 
     def record(self, change: np.ndarray) -> None:
