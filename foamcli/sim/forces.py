@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .formations import rest_length
+from .parallel import in_parts
 
 COINCIDENT = 1e-9     # centres closer than this x rest length are treated as coincident
 
@@ -30,19 +31,24 @@ class Springs:
         self.i, self.j = i, j
         self.weight = np.ones(len(i)) if weight is None else np.asarray(weight, float)
         self.rest = rest_length(radii[i], radii[j]) if rest is None else rest   # L_ij (5.2)
-        d = p[j] - p[i]
-        length = np.sqrt(np.einsum("ij,ij->i", d, d))
+        m = len(i)
+        d, length, unit = np.empty((m, 3)), np.empty(m), np.empty((m, 3))
+
+        def geometry(sl):
+            np.subtract(p[j[sl]], p[i[sl]], out=d[sl])
+            length[sl] = np.sqrt(np.einsum("ij,ij->i", d[sl], d[sl]))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                np.divide(d[sl], length[sl, None], out=unit[sl])
+        in_parts(geometry, m)
         tiny = length < COINCIDENT * self.rest
-        span = length
         # coincident centres: the direction is undefined; pick a fixed one per pair so that
         # the pair is pushed apart along a reproducible axis instead of producing NaN
         if tiny.any():
             a, b = i[tiny], j[tiny]
             d[tiny] = np.stack([np.ones(len(a)), 0.5 * np.sin(a + 2.0 * b), 0.5 * np.cos(a - b)], 1)
-            span = length.copy()
-            span[tiny] = np.linalg.norm(d[tiny], axis=1)
+            unit[tiny] = d[tiny] / np.linalg.norm(d[tiny], axis=1, keepdims=True)
         self.length = np.where(tiny, COINCIDENT * self.rest, length)
-        self.n = d / span[:, None]
+        self.n = unit
         self.coincident = tiny
 
     def energy(self, k_s: float) -> float:

@@ -20,7 +20,7 @@ from .contacts import ContactFinder
 from .formations import rest_length
 from .forces import Springs, anchor_forces, damping_forces, degrees, laplacian_weights
 from .model import Model, State
-from .system import BlockAssembler, PastSolutions, solve
+from .system import BlockAssembler, PastSolutions, in_parts, solve
 
 INTEGRATORS = ("backward-euler", "thesis", "symplectic-euler")
 RUNAWAY = 100.0     # a bubble that moves this many radii in one step has diverged
@@ -124,11 +124,14 @@ class FoamSolver:
         # diagonal (m + h c_i + h² k_frame) I + h² Σ_j K_ij   (5.14-5.16), built from
         # K = a I + b n nᵀ without (m, 3, 3) temporaries: a 100k foam has 660k springs
         iso, along = springs.stiffness_parts(prm.stiffness, clamped=prm.jacobian == "clamped")
-        off = self._blocks(len(i))                       # -h² b n nᵀ, into a reused buffer
-        np.multiply(springs.n[:, :, None], springs.n[:, None, :], out=off)
-        off *= (-h * h * along)[:, None, None]
-        off_iso = h * prm.c_lap * w + h * h * iso
-        off.reshape(-1, 9)[:, ::4] -= off_iso[:, None]
+        off = self._blocks(len(i))                       # into a reused buffer
+        unit, scale, off_iso = springs.n, -h * h * along, h * prm.c_lap * w + h * h * iso
+
+        def fill(sl):                                    # -h² b n nᵀ - (h c_lap w + h² a) I
+            np.multiply(unit[sl, :, None], unit[sl, None, :], out=off[sl])
+            off[sl] *= scale[sl, None, None]
+            off[sl].reshape(-1, 9)[:, ::4] -= off_iso[sl, None]
+        in_parts(fill, len(i))
         # h² Σ_j K_ij = -Σ_j off_ij - h c_lap Σ_j w_ij I
         diag = -self.assembler.spring_sums(n, i, j, off)
         diag.reshape(-1, 9)[:, ::4] += (m.masses + h * damp + h * h * k_frame

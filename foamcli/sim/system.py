@@ -8,12 +8,13 @@ done once per contact set and reused while the contacts stay the same.
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+from .parallel import in_parts, pool as _pool, threads as _threads
 
 
 try:                               # scipy's private kernel (row_split); a later scipy may move it
@@ -30,6 +31,7 @@ class BlockAssembler:
     def __init__(self):
         self._pairs = None
         self._layout = None
+        self._bands = {}
         self._seen = None
         self.layouts = 0          # how often the block layout had to be sorted anew
 
@@ -56,6 +58,7 @@ class BlockAssembler:
         ends = sp.csr_matrix((np.ones(2 * m), (np.concatenate([i, j]), np.tile(np.arange(m), 2))),
                              shape=(n, m))
         self._layout = (where[:n], where[n:n + m], where[n + m:], A, ends)
+        self._bands = {}
         self._pairs = (n, i.copy(), j.copy())
         self._seen = (i, j)
         self.layouts += 1
@@ -64,7 +67,16 @@ class BlockAssembler:
     def spring_sums(self, n: int, i: np.ndarray, j: np.ndarray, blocks: np.ndarray) -> np.ndarray:
         """Σ over each bubble's springs of their blocks (m, 3, 3) -> (n, 3, 3)."""
         ends = self._ensure_layout(n, i, j)[4]
-        return np.asarray(ends @ blocks.reshape(-1, 9)).reshape(n, 3, 3)
+        flat, out = blocks.reshape(-1, 9), np.empty((n, 9))
+        bands = self._bands
+
+        def sums(sl):
+            key = (sl.start, sl.stop)
+            if key not in bands:                       # row bands of the incidence, kept
+                bands[key] = ends[sl]                  # with the layout
+            out[sl] = bands[key] @ flat
+        in_parts(sums, n)
+        return out.reshape(n, 3, 3)
 
     def assemble(self, n: int, i: np.ndarray, j: np.ndarray, diag: np.ndarray,
                  off: np.ndarray) -> sp.bsr_matrix:
@@ -76,7 +88,11 @@ class BlockAssembler:
         # row-wise fancy assignment (~30 ms a step at 100k bubbles)
         blocks = _as_items(A.data)
         blocks[at_diag] = _as_items(np.ascontiguousarray(diag))
-        blocks[at_ij] = blocks[at_ji] = _as_items(np.ascontiguousarray(off))
+        items = _as_items(np.ascontiguousarray(off))
+
+        def place(sl):
+            blocks[at_ij[sl]] = blocks[at_ji[sl]] = items[sl]
+        in_parts(place, len(items))
         return A
 
 
@@ -118,16 +134,6 @@ def _band_product(band: sp.bsr_matrix, x: np.ndarray, into: np.ndarray) -> None:
     into[:] = 0.0
     rows, cols = band.shape
     _bsr_matvec(rows // 3, cols // 3, 3, 3, band.indptr, band.indices, band.data.ravel(), x, into)
-
-
-_POOLS: dict = {}
-
-
-def _pool(workers: int):
-    from concurrent.futures import ThreadPoolExecutor
-    if workers not in _POOLS:
-        _POOLS[workers] = ThreadPoolExecutor(workers - 1, thread_name_prefix="foamsim-spmv")
-    return _POOLS[workers]
 
 
 @dataclass
@@ -272,7 +278,7 @@ def solve(A: sp.spmatrix, b: np.ndarray, x0: np.ndarray, method: str, rtol: floa
         converged = bool(np.all(np.isfinite(x))) and residual < 1e-6
         return x, SolveInfo(0, residual, converged)
     op = A
-    threads = min(os.cpu_count() or 1, 4)
+    threads = _threads()
     if threads > 1 and A.shape[0] >= 3 * THREADED_MIN_BUBBLES and sp.isspmatrix_bsr(A):
         op = row_split(A, threads)
     start, r0 = (x0, None) if past is None else past.start(lambda v: op @ v, b, x0)

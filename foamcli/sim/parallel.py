@@ -1,0 +1,39 @@
+"""Work split over the cores: numpy's loops and scipy's sparse kernels release the GIL,
+so plain threads run them side by side. The simulation's large passes (spring geometry,
+spring blocks, placing them in the matrix, CG's products) are memory bound and run about
+twice as fast on both cores of this machine."""
+from __future__ import annotations
+
+import os
+
+PARALLEL_MIN_ITEMS = 20_000      # in_parts splits work from this many items (springs, blocks)
+MAX_THREADS = 4
+
+_POOLS: dict = {}
+
+
+def threads() -> int:
+    return min(os.cpu_count() or 1, MAX_THREADS)
+
+
+def pool(workers: int):
+    """A pool of workers - 1 threads (the caller's thread is the last worker)."""
+    from concurrent.futures import ThreadPoolExecutor
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(workers - 1, thread_name_prefix="foamsim")
+    return _POOLS[workers]
+
+
+def in_parts(fn, m: int) -> None:
+    """fn(slice) over [0, m), in one part per core from PARALLEL_MIN_ITEMS items on
+    (at 100k bubbles: filling the 660k spring blocks 58 -> 29 ms, placing them 43 -> 23)."""
+    k = threads()
+    if k < 2 or m < PARALLEL_MIN_ITEMS:
+        fn(slice(0, m))
+        return
+    cuts = [m * q // k for q in range(k + 1)]
+    parts = [slice(a, b) for a, b in zip(cuts, cuts[1:])]
+    futures = [pool(k).submit(fn, sl) for sl in parts[1:]]
+    fn(parts[0])
+    for f in futures:
+        f.result()
