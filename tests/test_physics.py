@@ -270,3 +270,31 @@ def test_work_split_over_threads_builds_the_same_system(monkeypatch):
     np.testing.assert_array_equal(A1.toarray(), A2.toarray())
     np.testing.assert_array_equal(b1, b2)
     np.testing.assert_array_equal(d1, d2)
+
+
+def test_cg_start_from_past_solutions():
+    """PastSolutions: the start is never further from the answer (in A's norm) than the
+    base, and a change that lies in the span of the past ones is found at once."""
+    from foamcli.sim.system import PastSolutions
+    model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
+    A, b, diag = FoamSolver(model).build_system(initial_state(model))
+    answer = spla.spsolve(A.tocsc(), b)
+    rng = np.random.default_rng(4)
+    base = answer + rng.normal(0, 1e-3, len(b))
+
+    def a_norm(e):
+        return float(np.sqrt(e @ (A @ e)))
+    for _ in range(5):                                   # any past: no worse than the base
+        past = PastSolutions()
+        for _ in range(2):
+            past.record(rng.normal(0, 1e-3, len(b)))
+        x0, r0 = past.start(lambda v: A @ v, b, base)
+        assert a_norm(x0 - answer) <= a_norm(base - answer) * (1 + 1e-12)
+        np.testing.assert_allclose(r0, b - A @ x0, rtol=0, atol=1e-12 * np.abs(b).max())
+    past = PastSolutions()                                # the change is in the span
+    past.record(2.0 * (answer - base) + rng.normal(0, 1e-3, len(b)))
+    past.record(answer - base)
+    x0, _ = past.start(lambda v: A @ v, b, base)
+    assert a_norm(x0 - answer) < 1e-8 * a_norm(base - answer)
+    x, info = solve(A, b, base, "cg", 1e-6, 500, "jacobi", diag, past)
+    assert info.converged and info.iterations <= 1

@@ -202,9 +202,9 @@ class PastSolutions:
         keep = lam > 1e-10 * lam.max()
         c = (Q[:, keep] @ ((Q[:, keep].T @ (g[use] / s)) / lam[keep])) / s
         x0, r0 = base.copy(), r.copy()
-        for ck, u, w in zip(c, (v for v, k in zip(V, use) if k), (w for w, k in zip(AV, use) if k)):
-            x0 += ck * u
-            r0 -= ck * w
+        for ck, k in zip(c, np.flatnonzero(use)):
+            x0 += ck * V[k]
+            r0 -= ck * AV[k]
         # where velocities jump (walls decided again in a large foam, a foam still moving
         # fast) the past does not help: stop paying its products for a while
         if _dot_product(r0, r0) >= self.MISS ** 2 * _dot_product(r, r):
@@ -213,7 +213,7 @@ class PastSolutions:
 
     def record(self, change: np.ndarray) -> None:
         self.changes.append(change)
-        del self.changes[:-self.KEEP]
+        del self.changes[:max(len(self.changes) - self.KEEP, 0)]
 
 
 def conjugate_gradients(matvec, b: np.ndarray, x0: np.ndarray, rtol: float, max_iter: int,
