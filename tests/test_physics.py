@@ -298,3 +298,22 @@ def test_cg_start_from_past_solutions():
     assert a_norm(x0 - answer) < 1e-8 * a_norm(base - answer)
     x, info = solve(A, b, base, "cg", 1e-6, 500, "jacobi", diag, past)
     assert info.converged and info.iterations <= 1
+
+
+def test_banded_cg_takes_the_steps_of_plain_cg(monkeypatch):
+    """From BANDED_CG_MIN_BUBBLES on, CG with the Jacobi preconditioner runs its vector
+    updates and dot products in bands on several threads (system.banded_jacobi_cg): the
+    same iterations to the same answer, only the sums' order differs."""
+    from foamcli.sim import system
+    model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
+    A, b, diag = FoamSolver(model).build_system(initial_state(model))
+    x0 = np.zeros_like(b)
+    plain, info = solve(A, b, x0, "cg", 1e-10, 500, "jacobi", diag)
+    monkeypatch.setattr(system, "THREADED_MIN_BUBBLES", 1)
+    monkeypatch.setattr(system, "BANDED_CG_MIN_BUBBLES", 1)
+    monkeypatch.setattr(system, "_threads", lambda: 3)
+    banded, binfo = solve(A, b, x0, "cg", 1e-10, 500, "jacobi", diag)
+    assert info.converged and binfo.converged and info.iterations > 20
+    assert abs(binfo.iterations - info.iterations) <= 1
+    np.testing.assert_allclose(banded, plain, rtol=0, atol=1e-9 * np.abs(plain).max())
+    assert np.linalg.norm(b - A @ banded) <= 1e-10 * np.linalg.norm(b) * 1.01

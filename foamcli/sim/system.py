@@ -23,6 +23,7 @@ except ImportError:
     _bsr_matvec = None
 
 THREADED_MIN_BUBBLES = 5_000      # from this size CG's products run in several threads (10k at rest: 37 -> 33 ms a step)
+BANDED_CG_MIN_BUBBLES = 50_000    # ... and its vector updates too (banded_jacobi_cg; slower at 10k)
 
 
 class BlockAssembler:
@@ -105,23 +106,33 @@ def row_split(A: sp.bsr_matrix, parts: int):
     """A LinearOperator for A whose products run in ``parts`` threads, one band of block
     rows each (scipy's sparse kernels release the GIL; memory bound: 11 -> ~6 ms a product
     on 2 cores for the 100k bench foam's matrix, when no BLAS threads spin beside it)."""
+    bands, slices = _bands(A, parts)
+    pool = _pool(parts)
+    out = np.empty(A.shape[0])
+
+    def matvec(x):
+        return _banded_product(bands, slices, np.ravel(x), pool, out).copy()
+    return spla.LinearOperator(A.shape, matvec=matvec, dtype=float)
+
+
+def _bands(A: sp.bsr_matrix, parts: int):
+    """A's block rows in ``parts`` bands: (bands, their row slices)."""
     nb = A.shape[0] // 3
     cuts = [nb * k // parts for k in range(parts + 1)]
     bands = [sp.bsr_matrix((A.data[A.indptr[a]:A.indptr[b]], A.indices[A.indptr[a]:A.indptr[b]],
                             A.indptr[a:b + 1] - A.indptr[a]), shape=(3 * (b - a), A.shape[1]))
              for a, b in zip(cuts, cuts[1:])]
-    pool = _pool(parts)
-    out = np.empty(A.shape[0])
-    slices = [slice(3 * a, 3 * b) for a, b in zip(cuts, cuts[1:])]
+    return bands, [slice(3 * a, 3 * b) for a, b in zip(cuts, cuts[1:])]
 
-    def matvec(x):
-        x = np.ravel(x)
-        futures = [pool.submit(_band_product, band, x, out[sl]) for band, sl in zip(bands[1:], slices[1:])]
-        _band_product(bands[0], x, out[slices[0]])
-        for f in futures:
-            f.result()
-        return out.copy()
-    return spla.LinearOperator(A.shape, matvec=matvec, dtype=float)
+
+def _banded_product(bands, slices, x, pool, out=None):
+    """out = A x, one band per thread."""
+    out = np.empty(slices[-1].stop) if out is None else out
+    futures = [pool.submit(_band_product, band, x, out[sl]) for band, sl in zip(bands[1:], slices[1:])]
+    _band_product(bands[0], x, out[slices[0]])
+    for f in futures:
+        f.result()
+    return out
 
 
 def _band_product(band: sp.bsr_matrix, x: np.ndarray, into: np.ndarray) -> None:
@@ -261,6 +272,62 @@ def conjugate_gradients(matvec, b: np.ndarray, x0: np.ndarray, rtol: float, max_
     return x, it, rnorm / bnorm if bnorm > 0 else 0.0, False
 
 
+def banded_jacobi_cg(bands, slices, inv: np.ndarray, b: np.ndarray, x0: np.ndarray,
+                     r0: np.ndarray | None, rtol: float, max_iter: int):
+    """conjugate_gradients with the Jacobi preconditioner ``inv`` (1 / diagonal), each
+    thread owning one band of rows: its part of the product, of every vector update and
+    of every dot product (numpy's and scipy's loops release the GIL). Three rounds a
+    step, as the step's scalars need every band's part; the same iterates as
+    conjugate_gradients up to the order of the sums. 100k bench foam: a solve 305 -> 285
+    ms; at 10k the hand-offs cost more than the halved updates save (26 -> 32 ms)."""
+    pool = _pool(len(bands))
+    x = np.array(x0, dtype=float).ravel()
+    r = b - _banded_product(bands, slices, x, pool) if r0 is None else np.array(r0, dtype=float).ravel()
+    z = inv * r
+    p = z.copy()
+    q = np.empty_like(r)
+    scratch = [np.empty(s.stop - s.start) for s in slices]
+    bnorm = float(np.sqrt(_dot_product(b, b)))
+    rz, rr = _dot_product(r, z), _dot_product(r, r)
+
+    def product(k):
+        sl = slices[k]
+        _band_product(bands[k], p, q[sl])
+        return _dot_product(p[sl], q[sl])
+
+    def update(k, alpha):
+        sl, tmp = slices[k], scratch[k]
+        x[sl] += np.multiply(p[sl], alpha, out=tmp)
+        r[sl] -= np.multiply(q[sl], alpha, out=tmp)
+        np.multiply(inv[sl], r[sl], out=z[sl])
+        return _dot_product(r[sl], z[sl]), _dot_product(r[sl], r[sl])
+
+    def direction(k, beta):
+        sl = slices[k]
+        p[sl] *= beta
+        p[sl] += z[sl]
+
+    def each(fn, *args):
+        futures = [pool.submit(fn, k, *args) for k in range(1, len(bands))]
+        return [fn(0, *args)] + [f.result() for f in futures]
+
+    for it in range(max_iter + 1):
+        rnorm = float(np.sqrt(rr))
+        if rnorm <= rtol * bnorm:
+            return x, it, rnorm / bnorm if bnorm > 0 else 0.0, True
+        if it == max_iter:
+            break
+        if it > 0:
+            each(direction, beta)
+        pq = sum(each(product))
+        if not pq > 0.0:                      # not positive definite, or NaN
+            break
+        parts = each(update, rz / pq)
+        rz_new, rr = sum(s[0] for s in parts), sum(s[1] for s in parts)
+        beta, rz = rz_new / rz, rz_new
+    return x, it, rnorm / bnorm if bnorm > 0 else 0.0, False
+
+
 def _dot_product(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.einsum("i,i->", a, b))
 
@@ -279,11 +346,18 @@ def solve(A: sp.spmatrix, b: np.ndarray, x0: np.ndarray, method: str, rtol: floa
         return x, SolveInfo(0, residual, converged)
     op = A
     threads = _threads()
-    if threads > 1 and A.shape[0] >= 3 * THREADED_MIN_BUBBLES and sp.isspmatrix_bsr(A):
+    threaded = threads > 1 and A.shape[0] >= 3 * THREADED_MIN_BUBBLES and sp.isspmatrix_bsr(A)
+    if threaded:
         op = row_split(A, threads)
     start, r0 = (x0, None) if past is None else past.start(lambda v: op @ v, b, x0)
-    x, iterations, residual, converged = conjugate_gradients(
-        lambda v: op @ v, b, start, rtol, max_iter, preconditioner(precond, diag_blocks), r0)
+    if threaded and precond == "jacobi" and A.shape[0] >= 3 * BANDED_CG_MIN_BUBBLES:
+        bands, slices = _bands(A, threads)
+        inv = 1.0 / np.einsum("bii->bi", diag_blocks).ravel()
+        x, iterations, residual, converged = banded_jacobi_cg(bands, slices, inv, b, start, r0,
+                                                              rtol, max_iter)
+    else:
+        x, iterations, residual, converged = conjugate_gradients(
+            lambda v: op @ v, b, start, rtol, max_iter, preconditioner(precond, diag_blocks), r0)
     converged = converged and bool(np.all(np.isfinite(x)))
     if past is not None and converged:
         past.record(x - x0)
