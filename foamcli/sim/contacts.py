@@ -268,7 +268,8 @@ class _SpringSet:
             old, old_slack = self._near_soft, self._near_slack
             stay = soft[old] & ~np.isin(old, changed, assume_unique=True)
             c = changed[soft[changed]]
-            slack = np.linalg.norm(self._near_p[self.j[c]] - self._near_p[self.i[c]], axis=1) - self.rest[c]
+            q = self._near_p
+            slack = np.linalg.norm(q[self.j[c]] - q[self.i[c]], axis=1) - self.rest[c]
             c, slack = c[slack < self.margin], slack[slack < self.margin]
             near = np.concatenate([old[stay], c])
             slack = np.concatenate([old_slack[stay], slack])
@@ -293,7 +294,8 @@ class _SpringSet:
             self._near_soft, self._near_slack = s[order], slack[order]
             self._near_p = p.copy()
             moved2 = 0.0
-        return self._near_soft[:int(np.searchsorted(self._near_slack, 2.0 * np.sqrt(moved2), side="right"))]
+        k = int(np.searchsorted(self._near_slack, 2.0 * np.sqrt(moved2), side="right"))
+        return self._near_soft[:k]
 
     def at(self, p):
         """(i, j, weights) of the springs at positions p, sorted like the pairs."""
