@@ -114,3 +114,20 @@ def test_springs_with_carried_near_scan_equal_fresh_ones(settling_foam):
         for got, want in zip((i, j, w), fresh):
             np.testing.assert_array_equal(got, want)
     assert carried > 5
+
+
+def test_walls_decided_in_parts_equal_one_pass(settling_foam, monkeypatch):
+    """From VISIBILITY_PARALLEL_MIN walls on, the finder decides them in one part per core
+    (contacts._face_weights_in_parts): every weight must be the one a single pass gives
+    (to rounding: a batch is padded to its own widest face, so sums run another way)."""
+    from foamcli.sim import contacts, parallel
+    r, frames = settling_foam
+    p = frames[-1]
+    alive = np.ones(len(r), bool)
+    monkeypatch.setattr(parallel, "threads", lambda: 3)          # uneven parts, any machine
+    monkeypatch.setattr(contacts, "VISIBILITY_PARALLEL_MIN", 10)
+    finder = ContactFinder(r)
+    finder.springs(p, alive)
+    i, j = finder.overlapping(p, alive)
+    assert len(i) > 1000
+    np.testing.assert_allclose(finder._weights, face_weights(p, r, i, j), rtol=0, atol=1e-12)

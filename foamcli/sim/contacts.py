@@ -28,12 +28,14 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from ..walls import plane_basis, wall_planes
+from .parallel import in_parts
 from .triangulation import RegularTriangulation
 
 SKIN = 0.3                   # Verlet skin, in units of the largest radius
 VISIBILITY_SLACK = 1e-6      # a wall is visible while cut away by less than this x (r_i + r_j)
 REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
 _CHUNK = 4096                # pairs per vectorised visibility batch
+VISIBILITY_PARALLEL_MIN = 2000   # walls decided in one part per core from this many on
 POWER_MIN_BUBBLES = 64       # below this, third bubbles come from the overlap graph
 POWER_MIN_FRACTION = 0.01    # one-off calls: triangulate when deciding this share of pairs or more
 FACE_RAMP = 0.02             # a spring's weight ramps up while its face grows to this x π r_min²
@@ -151,7 +153,7 @@ class ContactFinder:
         if self._vis_pairs is None:
             self._vis_p = p.copy()
             triples, self._ring_sig = self._triples(p, alive, i, j, None, key)
-            weight = face_weights(p, self.r, i, j, triples=triples)
+            weight = _face_weights_in_parts(p, self.r, i, j, np.arange(len(i)), None, triples, "auto")
             self.visibility_evaluations += 1
         else:
             tau = REUSE_DISTANCE * float(self.r.min())
@@ -189,8 +191,8 @@ class ContactFinder:
                 need = np.flatnonzero(need)
                 if len(need):
                     weight = weight.copy()
-                    weight[need] = face_weights(ref, self.r, i, j, subset=need, adj=adj, triples=triples,
-                                                third="overlap" if triples is None else "auto")
+                    weight[need] = _face_weights_in_parts(ref, self.r, i, j, need, adj, triples,
+                                                          "overlap" if triples is None else "auto")
                     self.visibility_evaluations += 1
             self._ring_sig = sig
         if self._springs_of is None or key is not self._vis_pairs:
@@ -333,6 +335,17 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
                   subset: np.ndarray | None = None, adj=None, third: str = "auto") -> np.ndarray:
     """For overlapping pairs (i, j): whether their wall is visible, (m,) bool (see _faces)."""
     return _faces(p, r, i, j, subset, adj, third, areas=None)[0]
+
+
+def _face_weights_in_parts(p, r, i, j, subset, adj, triples, third) -> np.ndarray:
+    """face_weights of pairs ``subset``, one part per core: the visibility batches are
+    numpy (GIL released), so two threads decide the 10k foam's 63k walls in 200 ms, not 350."""
+    out = np.empty(len(subset))
+
+    def part(sl):
+        out[sl] = face_weights(p, r, i, j, subset=subset[sl], adj=adj, third=third, triples=triples)
+    in_parts(part, len(subset), VISIBILITY_PARALLEL_MIN)
+    return out
 
 
 def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,

@@ -24,11 +24,12 @@ def pool(workers: int):
     return _POOLS[workers]
 
 
-def in_parts(fn, m: int) -> None:
-    """fn(slice) over [0, m), in one part per core from PARALLEL_MIN_ITEMS items on
-    (at 100k bubbles: filling the 660k spring blocks 58 -> 29 ms, placing them 43 -> 23)."""
+def in_parts(fn, m: int, min_items: int | None = None) -> None:
+    """fn(slice) over [0, m), in one part per core from ``min_items`` items on (default
+    PARALLEL_MIN_ITEMS; at 100k bubbles: filling the 660k spring blocks 58 -> 29 ms,
+    placing them 43 -> 23)."""
     k = threads()
-    if k < 2 or m < PARALLEL_MIN_ITEMS:
+    if k < 2 or m < (PARALLEL_MIN_ITEMS if min_items is None else min_items):
         fn(slice(0, m))
         return
     cuts = [m * q // k for q in range(k + 1)]
