@@ -61,8 +61,8 @@ def how_still(moves: np.ndarray) -> str:
     show. At rest: no bubble moved REST_MOVE radii in a step. Settled: in every step half
     the bubbles moved less than CALM_MOVE and none CREEP_MOVE. A few bubbles of a large
     foam creep on at up to ~3e-5 radii a step: a wall in its ramp is decided again only
-    once a bubble has moved the reuse distance, so its weight lags and then catches up
-    (a small relaxation oscillation), and each catch-up nudges the neighbours."""
+    once a bubble has moved the reuse distance, and such a bubble hops for good between
+    two decisions of its walls' weights (README, Known gaps)."""
     if len(moves) and np.all(moves.max(axis=1) < REST_MOVE):
         return "at rest"
     if len(moves) and np.all((np.median(moves, axis=1) < CALM_MOVE) & (moves.max(axis=1) < CREEP_MOVE)):

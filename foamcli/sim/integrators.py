@@ -20,7 +20,8 @@ from .contacts import ContactFinder
 from .formations import rest_length
 from .forces import Springs, anchor_forces, damping_forces, degrees, laplacian_weights
 from .model import Model, State
-from .system import BlockAssembler, PastSolutions, in_parts, solve
+from .parallel import in_parts
+from .system import BlockAssembler, PastSolutions, solve
 
 INTEGRATORS = ("backward-euler", "thesis", "symplectic-euler")
 RUNAWAY = 100.0     # a bubble that moves this many radii in one step has diverged

@@ -106,13 +106,16 @@ def row_split(A: sp.bsr_matrix, parts: int):
     """A LinearOperator for A whose products run in ``parts`` threads, one band of block
     rows each (scipy's sparse kernels release the GIL; memory bound: 11 -> ~6 ms a product
     on 2 cores for the 100k bench foam's matrix, when no BLAS threads spin beside it)."""
-    bands, slices = _bands(A, parts)
-    pool = _pool(parts)
-    out = np.empty(A.shape[0])
+    return _banded_operator(*_bands(A, parts), A.shape)
+
+
+def _banded_operator(bands, slices, shape):
+    pool = _pool(len(bands))
+    out = np.empty(shape[0])
 
     def matvec(x):
         return _banded_product(bands, slices, np.ravel(x), pool, out).copy()
-    return spla.LinearOperator(A.shape, matvec=matvec, dtype=float)
+    return spla.LinearOperator(shape, matvec=matvec, dtype=float)
 
 
 def _bands(A: sp.bsr_matrix, parts: int):
@@ -160,7 +163,7 @@ def preconditioner(kind: str, diag_blocks: np.ndarray):
     if kind == "none":
         return None
     if kind == "jacobi":
-        inv = 1.0 / np.einsum("bii->bi", diag_blocks).ravel()
+        inv = _jacobi_inverse(diag_blocks)
         return lambda r, out: np.multiply(inv, r, out=out)
     if kind == "block-jacobi":
         inv_blocks = np.linalg.inv(diag_blocks)
@@ -194,10 +197,10 @@ class PastSolutions:
     def start(self, matvec, b: np.ndarray, base: np.ndarray):
         """(x0, b - A x0)."""
         r = b - matvec(base)
-        V = [c for c in self.changes if len(c) == len(b)]
         if self.resting > 0:
             self.resting -= 1
             return base, r
+        V = [c for c in self.changes if len(c) == len(b)]
         if not V:
             return base, r
         AV = [matvec(c) for c in V]
@@ -225,6 +228,11 @@ class PastSolutions:
     def record(self, change: np.ndarray) -> None:
         self.changes.append(change)
         del self.changes[:max(len(self.changes) - self.KEEP, 0)]
+
+
+def _jacobi_inverse(diag_blocks: np.ndarray) -> np.ndarray:
+    """1 / the diagonal of A, (3n,), from its diagonal blocks (n, 3, 3)."""
+    return 1.0 / np.einsum("bii->bi", diag_blocks).ravel()
 
 
 def conjugate_gradients(matvec, b: np.ndarray, x0: np.ndarray, rtol: float, max_iter: int,
@@ -348,13 +356,12 @@ def solve(A: sp.spmatrix, b: np.ndarray, x0: np.ndarray, method: str, rtol: floa
     threads = _threads()
     threaded = threads > 1 and A.shape[0] >= 3 * THREADED_MIN_BUBBLES and sp.isspmatrix_bsr(A)
     if threaded:
-        op = row_split(A, threads)
+        bands, slices = _bands(A, threads)
+        op = _banded_operator(bands, slices, A.shape)
     start, r0 = (x0, None) if past is None else past.start(lambda v: op @ v, b, x0)
     if threaded and precond == "jacobi" and A.shape[0] >= 3 * BANDED_CG_MIN_BUBBLES:
-        bands, slices = _bands(A, threads)
-        inv = 1.0 / np.einsum("bii->bi", diag_blocks).ravel()
-        x, iterations, residual, converged = banded_jacobi_cg(bands, slices, inv, b, start, r0,
-                                                              rtol, max_iter)
+        x, iterations, residual, converged = banded_jacobi_cg(
+            bands, slices, _jacobi_inverse(diag_blocks), b, start, r0, rtol, max_iter)
     else:
         x, iterations, residual, converged = conjugate_gradients(
             lambda v: op @ v, b, start, rtol, max_iter, preconditioner(precond, diag_blocks), r0)
