@@ -164,9 +164,18 @@ def doctor():
 @click.option("--csv", "csv_dir", type=click.Path(file_okay=False), help="Write CSV tables here.")
 @click.option("--markdown", "md_file", type=click.Path(dir_okay=False), help="Write a Markdown report.")
 @click.option("--plots", "plot_dir", type=click.Path(file_okay=False), help="Write PNG figures here.")
-def bench(quick, sections, as_json, csv_dir, md_file, plot_dir):
+@click.option("--settle-more", "settle_minutes", type=click.FloatRange(min=0.0, min_open=True),
+              metavar="MINUTES", help="Only settle the 100,000-bubble bench foam on, for this long "
+              "(it takes hours: resumable, with a checkpoint every 10 steps), then exit.")
+def bench(quick, sections, as_json, csv_dir, md_file, plot_dir, settle_minutes):
     """Timing tables, error against run time, and a stability report."""
     def body():
+        if settle_minutes is not None:
+            from .bench.timing import settle_more
+            for r in settle_more(settle_minutes, echo=click.echo):
+                click.echo(f"{r['bubbles']} bubbles: steps {r['from_step']} to {r['to_step']}, "
+                           + ("settled" if r["settled"] else "not settled yet"))
+            return
         from .bench.runner import run_bench
         run_bench(quick=quick, sections=sections or ("timing", "accuracy", "stability"),
                   as_json=as_json, csv_dir=csv_dir, md_file=md_file, plot_dir=plot_dir,

@@ -1,6 +1,8 @@
 """foamsim bench --quick --json: structure and sanity (speed figures are reported, not asserted)."""
 import json
+import os
 
+import numpy as np
 import pytest
 
 from conftest import foamsim
@@ -63,3 +65,56 @@ def test_explicit_method_fails_where_the_grid_says(report):
     for sweep in report["stability"]["sweeps"].values():
         for row in sweep:
             assert set(row["cells"].values()) <= outcomes
+
+
+# -- the long settle of a large bench foam, in sittings --------------------------------
+
+@pytest.fixture
+def small_cache(tmp_path, monkeypatch):
+    """The bench cache in a temporary folder, and a 'large' foam of 60 bubbles that
+    starts its long settle after 3 steps."""
+    from foamcli.bench import timing
+    monkeypatch.setattr(timing, "CACHE", str(tmp_path))
+    monkeypatch.setattr(timing, "SETTLE_STEPS_LARGE", 3)
+    return timing, tmp_path
+
+
+def test_settle_more_goes_on_from_its_checkpoint(small_cache):
+    timing, folder = small_cache
+    first = timing.settle_more(10.0, sizes=[60], max_steps=12)
+    assert first == [{"bubbles": 60, "from_step": 3, "to_step": 15, "settled": False}]
+    saved = np.load(folder / "settling-v4-60.npz")
+    assert int(saved["step"]) == 15
+    # a second sitting starts from the checkpoint: the same as stepping it on by hand
+    _, model = timing.bench_model(60)
+    state, step, calm = timing.settled_state(model, 60, None, use_cache=True)
+    assert step == 15 and np.array_equal(state.p, saved["p"])
+    by_hand, taken, _ = timing.step_until_still(timing.FoamSolver(model), state, 5, calm)
+    second = timing.settle_more(10.0, sizes=[60], max_steps=5)
+    assert second[0]["from_step"] == 15 and second[0]["to_step"] == 20 and taken == 5
+    assert np.array_equal(np.load(folder / "settling-v4-60.npz")["p"], by_hand.p)
+    assert sorted(os.listdir(folder)) == ["settling-v4-60.npz"]        # no part files left
+
+
+def test_an_interrupted_settle_keeps_its_last_whole_checkpoint(small_cache, monkeypatch):
+    timing, folder = small_cache
+    calls = {"n": 0}
+
+    class Interrupted(timing.FoamSolver):
+        def step(self, state):
+            calls["n"] += 1
+            if calls["n"] == 3 + 14:          # 3 steps to start, then 10, a checkpoint, 4 more
+                raise KeyboardInterrupt
+            return super().step(state)
+    monkeypatch.setattr(timing, "FoamSolver", Interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        timing.settle_more(10.0, sizes=[60], max_steps=100)
+    assert int(np.load(folder / "settling-v4-60.npz")["step"]) == 13
+    assert sorted(os.listdir(folder)) == ["settling-v4-60.npz"]
+
+
+def test_a_settle_stops_at_its_deadline(small_cache):
+    timing, folder = small_cache
+    out = timing.settle_more(1e-9, sizes=[60])          # the deadline has passed at once
+    assert out[0]["from_step"] == out[0]["to_step"] == 3
+    assert int(np.load(folder / "settling-v4-60.npz")["step"]) == 3

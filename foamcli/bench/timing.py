@@ -33,12 +33,14 @@ QUICK_SIZES = [1, 5, 10, 30, 120]
 DRAW_LIMIT = 1000            # drawing is timed up to this many bubbles (default: exact surfaces)
 THESIS_METHOD_LIMIT = 600    # dense 3n x 3n Cholesky up to this size (n = 600: 1800² doubles)
 MAX_SETTLE_STEPS = 1500      # a foam up to 10,000 bubbles settles until it is, at most this long
-SETTLE_STEPS_LARGE = 40      # steps a 100,000-bubble foam settles (~15 s each while it moves)
+SETTLE_STEPS_LARGE = 40      # steps a larger foam settles before its first timing (~11 s each at 100k)
 REST_MOVE = 1e-8             # x radius: at rest when no bubble moves this far in a step
 CALM_MOVE = 1e-7             # x radius: settled when half the bubbles move less than this,
 CREEP_MOVE = 1e-4            # ... none this far (the finder's reuse distance),
 SETTLED_FOR = 20             # ... for this many steps in a row
 SETTLE_AGAIN = 400           # steps a cached foam may take to settle again under a fresh finder
+MAX_SETTLED_SIZE = 10_000    # larger foams settle for hours: in sittings (settle_more)
+CHECKPOINT_EVERY = 10        # steps between a long settle's checkpoints
 CACHE = os.path.join(os.path.expanduser("~"), ".cache", "foamsim", "bench")
 CACHE_VERSION = 4            # bump when the model changes what a settled foam is (4: default damping)
 
@@ -70,45 +72,111 @@ def how_still(moves: np.ndarray) -> str:
     return "moving"
 
 
-def step_until_still(solver, state, max_steps: int):
-    """Step until at rest (one step) or settled (SETTLED_FOR steps in a row), at most
-    ``max_steps``: (state, steps taken)."""
-    calm = taken = 0
-    while taken < max_steps:
+def step_until_still(solver, state, max_steps: int, calm: int = 0, deadline: float | None = None,
+                     checkpoint=None):
+    """Step until at rest (one step) or settled (SETTLED_FOR steps in a row, ``calm`` of
+    them already behind ``state``), at most ``max_steps`` and, with ``deadline``
+    (time.monotonic()), no step begun after it; ``checkpoint(state, calm)`` every
+    CHECKPOINT_EVERY steps and after the last. (state, steps taken, calm)."""
+    taken = 0
+    while taken < max_steps and calm < SETTLED_FOR and (deadline is None or time.monotonic() < deadline):
         before = state.p
         state = solver.step(state)
         taken += 1
         still = how_still(np.linalg.norm(state.p - before, axis=1)[None] / solver.model.radii)
-        calm = calm + 1 if still != "moving" else 0
-        if still == "at rest" or calm >= SETTLED_FOR:
-            break
-    return state, taken
+        calm = SETTLED_FOR if still == "at rest" else (calm + 1 if still != "moving" else 0)
+        if checkpoint is not None and taken % CHECKPOINT_EVERY == 0:
+            checkpoint(state, calm)
+    if checkpoint is not None and taken % CHECKPOINT_EVERY:
+        checkpoint(state, calm)
+    return state, taken, calm
 
 
-def settled_state(model, n: int, max_steps: int, use_cache: bool):
-    """A foam of n bubbles stepped until it is at rest or settled (step_until_still), or
-    for ``max_steps``: (state, steps taken). Cached on disk: settling is not timed."""
-    path = os.path.join(CACHE, f"settled-v{CACHE_VERSION}-{n}-{max_steps}.npz")
-    if use_cache and os.path.exists(path):
-        z = np.load(path)
-        if z["p"].shape == model.p0.shape:
-            state = State(z["p"], z["v"], np.ones(n, bool), float(z["t"]), int(z["step"]))
-            return state, int(z["step"])
-    state, _ = step_until_still(FoamSolver(model), initial_state(model), max_steps)
+def _cache_path(n: int, max_steps: int | None) -> str:
+    """The cached foam of n bubbles settled for at most ``max_steps``, or (None) a large
+    foam's long settle, taken on in sittings by ``foamsim bench --settle-more``."""
+    name = (f"settling-v{CACHE_VERSION}-{n}" if max_steps is None
+            else f"settled-v{CACHE_VERSION}-{n}-{max_steps}")
+    return os.path.join(CACHE, name + ".npz")
+
+
+def _load(path: str, model):
+    """(state, calm) of a cached foam, or None where there is none of this model's size."""
+    if not os.path.exists(path):
+        return None
+    z = np.load(path)
+    if z["p"].shape != model.p0.shape:
+        return None
+    state = State(z["p"], z["v"], np.ones(len(z["p"]), bool), float(z["t"]), int(z["step"]))
+    return state, int(z["calm"]) if "calm" in z else 0
+
+
+def _save(path: str, state, calm: int) -> None:
+    """Written whole or not at all (atomic_path): an interrupted settle keeps its last
+    checkpoint."""
+    from ..atomic import atomic_path
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, p=state.p, v=state.v, t=state.t, step=state.step, calm=calm)
+
+
+def settled_state(model, n: int, max_steps: int | None, use_cache: bool):
+    """A foam of n bubbles stepped from its random start until it is at rest or settled
+    (step_until_still), or for ``max_steps``: (state, steps taken, calm). Cached on disk:
+    settling is not timed. ``max_steps`` None: a large foam's long settle, as far as
+    ``foamsim bench --settle-more`` has taken it (SETTLE_STEPS_LARGE steps if never)."""
+    path = _cache_path(n, max_steps)
+    cached = _load(path, model) if use_cache else None
+    if cached is not None:
+        return cached[0], cached[0].step, cached[1]
+    steps = SETTLE_STEPS_LARGE if max_steps is None else max_steps
+    state, _, calm = step_until_still(FoamSolver(model), initial_state(model), steps)
     if use_cache:
-        os.makedirs(CACHE, exist_ok=True)
-        np.savez(path, p=state.p, v=state.v, t=state.t, step=state.step)
-    return state, state.step
+        _save(path, state, calm)
+    return state, state.step, calm
 
 
-def settle_steps(n: int, quick: bool) -> int:
+def settle_more(minutes: float, echo=None, sizes=None, max_steps: int | None = None) -> list[dict]:
+    """Settle the large bench foams (more than MAX_SETTLED_SIZE bubbles) on from where the
+    cache has them, for ``minutes`` (and at most ``max_steps`` steps each), with a
+    checkpoint every CHECKPOINT_EVERY steps: a foam that takes hours to settle is settled
+    in sittings, interrupted or not. A sitting starts a fresh finder (every wall decided
+    on the present positions) and fresh past solutions; the steps go on counting."""
+    sizes = [n for n in FULL_SIZES if n > MAX_SETTLED_SIZE] if sizes is None else sizes
+    deadline = time.monotonic() + 60.0 * minutes
+    out = []
+    for n in sizes:
+        _, model = bench_model(n)
+        state, begun, calm = settled_state(model, n, None, use_cache=True)
+        path = _cache_path(n, None)
+        last = {"t": time.monotonic(), "step": state.step}
+
+        def checkpoint(s, c):
+            _save(path, s, c)
+            if echo:
+                now = time.monotonic()
+                echo(f"  {n} bubbles: step {s.step}, {'settled' if c >= SETTLED_FOR else 'moving'}, "
+                     f"{(now - last['t']) / max(s.step - last['step'], 1):.1f} s a step")
+                last.update(t=now, step=s.step)
+        state, _, calm = step_until_still(FoamSolver(model), state,
+                                          10 ** 9 if max_steps is None else max_steps,
+                                          calm, deadline, checkpoint)
+        out.append({"bubbles": n, "from_step": begun, "to_step": state.step,
+                    "settled": calm >= SETTLED_FOR})
+    return out
+
+
+def settle_steps(n: int, quick: bool) -> int | None:
     """The most steps a bench foam of n bubbles settles before it is timed (not timed
     themselves): 1,000 bubbles settle in some 400 steps, 10,000 within the 1,500 (~10
-    minutes), and 100,000 would take hours, so it is timed after SETTLE_STEPS_LARGE, still
-    moving."""
+    minutes); a larger one takes hours and is timed as far as its long settle has come
+    (None: SETTLE_STEPS_LARGE, then in sittings of ``foamsim bench --settle-more``)."""
     if n <= 1:
         return 0
-    return 20 if quick else (MAX_SETTLE_STEPS if n <= 10_000 else SETTLE_STEPS_LARGE)
+    if quick:
+        return 20
+    return MAX_SETTLE_STEPS if n <= MAX_SETTLED_SIZE else None
 
 
 def _throughput(fn, min_time: float, min_reps: int) -> float:
@@ -144,12 +212,14 @@ def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
         if echo:
             echo(f"  timing {n} bubbles ...")
         sc, model = bench_model(n)
-        state, settled_for = settled_state(model, n, settle_steps(n, quick), use_cache=not quick)
+        state, settled_for, calm = settled_state(model, n, settle_steps(n, quick), use_cache=not quick)
         solver = FoamSolver(model)
         # a fresh finder decides every wall on the present positions, where the settling
         # run's were up to the reuse distance old: the foam shifts a little and settles
-        # again before it is timed (untimed, counted in the steps it settled)
-        state, again = step_until_still(solver, state, 0 if quick or n > 10_000 else SETTLE_AGAIN)
+        # again before it is timed (untimed, counted in the steps it settled); a large foam
+        # still moving would take hours
+        unsettled_large = n > MAX_SETTLED_SIZE and calm < SETTLED_FOR
+        state, again, _ = step_until_still(solver, state, 0 if quick or unsettled_large else SETTLE_AGAIN)
         settled_for += again
         history = (list(solver.past.changes), solver.past.resting)   # CG's past at ``state``
         box = {"s": state}

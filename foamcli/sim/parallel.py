@@ -13,7 +13,9 @@ _POOLS: dict = {}
 
 
 def threads() -> int:
-    return min(os.cpu_count() or 1, MAX_THREADS)
+    """The cores this process may run on (taskset, a container's CPU set), at most MAX_THREADS."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return min(cores or 1, MAX_THREADS)
 
 
 def pool(workers: int):
