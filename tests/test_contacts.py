@@ -51,6 +51,28 @@ def test_neighbour_list_finds_exactly_the_overlapping_pairs():
     assert finder.list_builds < 5
 
 
+def test_a_few_fast_bubbles_have_their_own_pairs_listed_again():
+    """Bubbles that moved a third of the skin get their pairs listed again, the rest keep
+    theirs: the overlaps stay exact, and the whole list is made only once."""
+    rng = np.random.default_rng(4)
+    n = 400
+    p = rng.uniform(-0.3, 0.3, (n, 3))
+    r = rng.uniform(0.03, 0.06, n)
+    finder = ContactFinder(r, "overlap")
+    alive = np.ones(n, bool)
+    fast = rng.choice(n, 6, replace=False)
+    heading = rng.normal(size=(6, 3))
+    heading /= np.linalg.norm(heading, axis=1, keepdims=True)
+    for step in range(40):
+        got = finder.overlapping(p, alive)
+        assert set(zip(*got)) == set(zip(*brute_force_overlaps(p, r)))
+        i, j = finder.candidates(p, alive)
+        assert np.all(i < j) and np.all(np.diff(i * n + j) > 0)      # sorted, each pair once
+        p = p + rng.normal(0, 1e-5, p.shape)
+        p[fast] += 0.004 * heading                   # 0.16 m in all: through many neighbours
+    assert finder.list_builds == 1 and finder.relists >= 10
+
+
 def test_overlaps_stay_exact_while_only_pairs_near_touching_are_rechecked():
     """A resting foam re-checks only candidates within OVERLAP_MARGIN of touching; pairs
     that cross r_i + r_j by tiny motions must still come and go exactly."""

@@ -129,8 +129,9 @@ def markdown(report, figures=()) -> str:
         lines += ["## Timing", "",
                   "Frames per second in the thesis's form (model.md §6): the simulation alone "
                   "(steps/s of a random foam, default contact rule, solver and damping, stepped "
-                  "on after it settled for at most 1,500 steps (40 for 100,000 bubbles, where it "
-                  "would take hours); \"foam\" says how it moved while it was timed: at rest (no "
+                  "on after it settled for at most 1,500 steps; 100,000 bubbles take hours and are "
+                  "timed as far as `foamsim bench --settle-more` has settled them, 40 steps if "
+                  "never); \"foam\" says how it moved while it was timed: at rest (no "
                   "bubble moved 1e-8 radii in a step), settled (in every step half of them moved "
                   "less than 1e-7 radii and none 1e-4) or moving; \"one state again\": stepping "
                   "one state again and again, every decision reused and CG started each time "

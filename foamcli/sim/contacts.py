@@ -32,6 +32,7 @@ from .parallel import in_parts
 from .triangulation import RegularTriangulation
 
 SKIN = 0.3                   # Verlet skin, in units of the largest radius
+RELIST_FRACTION = 0.1        # more bubbles than this share moving a third of it: a new list
 VISIBILITY_SLACK = 1e-6      # a wall is visible while cut away by less than this x (r_i + r_j)
 REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
 _CHUNK = 4096                # pairs per vectorised visibility batch
@@ -66,26 +67,61 @@ class ContactFinder:
         self._ring_sig = None
         self._ring_hash = None
         self._triples_of = None      # (rings, pair keys, their triples, their signatures)
-        self.list_builds = 0
+        self.list_builds = 0         # whole lists made
+        self.relists = 0             # lists with some bubbles' pairs made again
         self.visibility_evaluations = 0
 
     def candidates(self, p: np.ndarray, alive: np.ndarray):
-        """Candidate pairs (i < j) of alive bubbles within r_i + r_j + skin."""
-        stale = (self._list_p is None or not np.array_equal(alive, self._list_alive)
-                 or np.max(np.sum((p[alive] - self._list_p[alive]) ** 2, axis=1), initial=0.0)
-                 > (0.5 * self.skin) ** 2)
-        if stale:
-            idx = np.flatnonzero(alive)
+        """Candidate pairs (i < j) of alive bubbles within r_i + r_j + skin, sorted.
+
+        Each bubble has its own reference, its position when its pairs were last listed.
+        A bubble that has moved a third of the skin from it has its pairs listed again
+        (all of them, from a fresh tree); once a pair is listed, the end listed later has
+        moved less than skin/3 since, the other less than 2 skin/3 (skin/3 before, skin/3
+        after), so no pair left out can overlap yet. So a few fast bubbles in a large foam
+        cost their own pairs, not a new list (1.1 s at 100,000 bubbles); where many move,
+        or bubbles spawn, the whole list is made again."""
+        if self._list_p is None or not np.array_equal(alive, self._list_alive):
+            fast = None
+        else:
+            moved2 = np.sum((p - self._list_p) ** 2, axis=1)
+            fast = np.flatnonzero(alive & (moved2 > (self.skin / 3.0) ** 2))
+            if len(fast) == 0:
+                return self._cand
+            if len(fast) > RELIST_FRACTION * np.count_nonzero(alive):
+                fast = None
+        idx = np.flatnonzero(alive)
+        reach = 2.0 * float(self.r[idx].max()) + self.skin if len(idx) else 0.0
+        if fast is None:
             if len(idx) < 2:
                 pairs = np.zeros((0, 2), int)
             else:
-                tree = cKDTree(p[idx])
-                pairs = tree.query_pairs(2.0 * self.r[idx].max() + self.skin, output_type="ndarray")
-                pairs = idx[pairs]
+                pairs = idx[cKDTree(p[idx]).query_pairs(reach, output_type="ndarray")]
             self._cand = _within_reach(p, self.r, pairs[:, 0], pairs[:, 1], self.skin)
             self._list_p, self._list_alive = p.copy(), alive.copy()
             self.list_builds += 1
+        else:
+            self._cand = self._relist(p, idx, fast, reach)
+            self._list_p[fast] = p[fast]
+            self.relists += 1
         return self._cand
+
+    def _relist(self, p, idx, fast, reach):
+        """The candidate pairs with the pairs of bubbles ``fast`` listed again at p."""
+        n = len(self.r)
+        near = cKDTree(p[fast]).sparse_distance_matrix(cKDTree(p[idx]), reach, output_type="ndarray")
+        a, b = fast[near["i"]], idx[near["j"]]
+        a, b = np.minimum(a, b), np.maximum(a, b)
+        keep = a != b
+        i, j = _within_reach(p, self.r, a[keep], b[keep], self.skin)
+        fresh = np.unique(i * n + j)                    # a pair of two fast bubbles comes twice
+        i, j = self._cand
+        is_fast = np.zeros(n, bool)
+        is_fast[fast] = True
+        old = (i * n + j)[~(is_fast[i] | is_fast[j])]
+        key = np.concatenate([old, fresh])
+        key.sort(kind="stable")
+        return key // n, key % n
 
     def overlapping(self, p: np.ndarray, alive: np.ndarray):
         """Pairs (i < j) of alive bubbles with |p_j - p_i| < r_i + r_j, sorted.
@@ -98,14 +134,14 @@ class ContactFinder:
         margin = OVERLAP_MARGIN * float(self.r.min()) if len(self.r) else 0.0
         ov = self._overlap
         moved2 = (np.max(np.sum((p - ov["p"]) ** 2, axis=1), initial=0.0)
-                  if ov is not None and ov["build"] == self.list_builds else np.inf)
+                  if ov is not None and ov["list"] is self._cand else np.inf)
         if moved2 > (0.5 * margin) ** 2:
             touch = self.r[i] + self.r[j]
             gap = np.sqrt(_squared_distances(p, i, j)) - touch
             keep = gap < 0.0
             near = np.flatnonzero(np.abs(gap) < margin)
             near = near[np.argsort(np.abs(gap[near]))]           # nearest to touching first
-            self._overlap = ov = {"build": self.list_builds, "p": p.copy(), "keep": keep,
+            self._overlap = ov = {"list": self._cand, "p": p.copy(), "keep": keep,
                                   "near": near, "slack": np.abs(gap[near]),
                                   "touch2": touch[near] ** 2, "pairs": (i[keep], j[keep])}
             return ov["pairs"]
