@@ -118,3 +118,11 @@ def test_a_settle_stops_at_its_deadline(small_cache):
     out = timing.settle_more(1e-9, sizes=[60])          # the deadline has passed at once
     assert out[0]["from_step"] == out[0]["to_step"] == 3
     assert int(np.load(folder / "settling-v4-60.npz")["step"]) == 3
+
+
+def test_a_settle_reports_its_progress(small_cache):
+    timing, _ = small_cache
+    lines = []
+    timing.settle_more(10.0, echo=lines.append, sizes=[60], max_steps=10)
+    assert len(lines) == 1 and lines[0].startswith("  60 bubbles: step 13, ")
+    assert "median" in lines[0] and "s a step" in lines[0]

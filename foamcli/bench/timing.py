@@ -156,7 +156,9 @@ def settle_more(minutes: float, echo=None, sizes=None, max_steps: int | None = N
             _save(path, s, c)
             if echo:
                 now = time.monotonic()
+                move = np.linalg.norm(s.v, axis=1) * model.params.dt / model.radii   # the last step's
                 echo(f"  {n} bubbles: step {s.step}, {'settled' if c >= SETTLED_FOR else 'moving'}, "
+                     f"last step's move median {np.median(move):.1e} r, max {move.max():.1e} r; "
                      f"{(now - last['t']) / max(s.step - last['step'], 1):.1f} s a step")
                 last.update(t=now, step=s.step)
         state, _, calm = step_until_still(FoamSolver(model), state,
