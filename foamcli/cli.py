@@ -169,12 +169,19 @@ def doctor():
               "(it takes hours: resumable, with a checkpoint every 10 steps), then exit.")
 def bench(quick, sections, as_json, csv_dir, md_file, plot_dir, settle_minutes):
     """Timing tables, error against run time, and a stability report."""
+    if settle_minutes is not None and (quick or sections or csv_dir or md_file or plot_dir):
+        raise click.UsageError("--settle-more only settles the large bench foam; "
+                               "run the report without it")
+
     def body():
         if settle_minutes is not None:
             from .bench.timing import settle_more
-            for r in settle_more(settle_minutes, echo=click.echo):
+            done = settle_more(settle_minutes, echo=None if as_json else click.echo)
+            for r in done if not as_json else ():
                 click.echo(f"{r['bubbles']} bubbles: steps {r['from_step']} to {r['to_step']}, "
                            + ("settled" if r["settled"] else "not settled yet"))
+            if as_json:
+                click.echo(json.dumps(done, indent=1))
             return
         from .bench.runner import run_bench
         run_bench(quick=quick, sections=sections or ("timing", "accuracy", "stability"),

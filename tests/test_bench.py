@@ -126,3 +126,10 @@ def test_a_settle_reports_its_progress(small_cache):
     timing.settle_more(10.0, echo=lines.append, sizes=[60], max_steps=10)
     assert len(lines) == 1 and lines[0].startswith("  60 bubbles: step 13, ")
     assert "median" in lines[0] and "s a step" in lines[0]
+
+
+@pytest.mark.parametrize("args", [["--settle-more", "1", "--quick"], ["--settle-more", "0"],
+                                  ["--settle-more", "1", "--markdown", "x.md"]])
+def test_settle_more_refuses_what_it_does_not_do(args):
+    res = foamsim("bench", *args)
+    assert res.returncode == 2 and "--settle-more" in res.stderr
