@@ -577,11 +577,16 @@ def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     e0, e1, third = rings
     n = len(r)
     key = e0 * n + e1
+    # looked up in key order, so that the search walks the pairs once (100k bubbles:
+    # 3.3M ring entries in 2.7M pairs, 0.6-1.0 s unsorted, 0.3 sorted first)
+    by_key = np.argsort(key, kind="stable")
+    key, third = key[by_key], third[by_key]
     pair_key = i * n + j                     # sorted (i, j) as the finder makes them
-    order = np.argsort(pair_key) if np.any(np.diff(pair_key) < 0) else np.arange(len(pair_key))
-    at = np.minimum(np.searchsorted(pair_key[order], key), len(pair_key) - 1)
-    hit = pair_key[order][at] == key
-    q = order[at[hit]]
+    order = np.argsort(pair_key) if np.any(np.diff(pair_key) < 0) else None
+    sorted_pairs = pair_key if order is None else pair_key[order]
+    at = np.minimum(np.searchsorted(sorted_pairs, key), len(pair_key) - 1)
+    hit = sorted_pairs[at] == key
+    q = at[hit] if order is None else order[at[hit]]
     k = third[hit]
     adjacent = np.zeros(len(i), bool)
     adjacent[q] = True                       # every edge of a triangle has a third
