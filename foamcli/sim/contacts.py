@@ -198,7 +198,9 @@ class ContactFinder:
                 weight = np.where(found, old_weight[at] if len(old_key) else 0.0, 1.0)
                 sig = np.where(found[:, None], sig[at] if len(old_key) else np.nan, np.nan)
                 new = ~found
-                gone = np.setdiff1d(old_key, key, assume_unique=True)
+                # both sorted: the old pairs not found among the new ones
+                back = np.minimum(np.searchsorted(key, old_key), len(key) - 1)
+                gone = old_key[key[back] != old_key] if len(key) else old_key
                 for ends in (i[new], j[new], gone // n, gone % n):
                     dirty[ends] = True
             if dirty.any():
