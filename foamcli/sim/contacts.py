@@ -16,8 +16,8 @@ its face: the exact area of the face (face_shares), ramped smoothly to full stre
 at FACE_RAMP x π r_min², which nearly every real face exceeds (face_weights).
 
 Pairs are found with a cKDTree and kept in a Verlet neighbour list (candidate pairs
-within r_i + r_j + skin), rebuilt only when some bubble has moved by half the skin,
-as molecular-dynamics codes do. The bubbles that can cut a pair's wall come from the
+within r_i + r_j + skin), as molecular-dynamics codes do: a bubble's pairs are listed
+again once it has moved a third of the skin (candidates). The bubbles that can cut a pair's wall come from the
 regular triangulation (the power diagram's dual), kept across steps by flips
 (triangulation.py); walls are decided again only around bubbles that moved (springs).
 """
