@@ -164,12 +164,14 @@ def doctor():
 @click.option("--csv", "csv_dir", type=click.Path(file_okay=False), help="Write CSV tables here.")
 @click.option("--markdown", "md_file", type=click.Path(dir_okay=False), help="Write a Markdown report.")
 @click.option("--plots", "plot_dir", type=click.Path(file_okay=False), help="Write PNG figures here.")
+@click.option("--size", "sizes", multiple=True, type=click.IntRange(min=1), metavar="N",
+              help="Time only foams of N bubbles (repeatable; the timing section).")
 @click.option("--settle-more", "settle_minutes", type=click.FloatRange(min=0.0, min_open=True),
               metavar="MINUTES", help="Only settle the 100,000-bubble bench foam on, for this long "
               "(it takes hours: resumable, with a checkpoint every 10 steps), then exit.")
-def bench(quick, sections, as_json, csv_dir, md_file, plot_dir, settle_minutes):
+def bench(quick, sections, as_json, csv_dir, md_file, plot_dir, sizes, settle_minutes):
     """Timing tables, error against run time, and a stability report."""
-    if settle_minutes is not None and (quick or sections or csv_dir or md_file or plot_dir):
+    if settle_minutes is not None and (quick or sections or csv_dir or md_file or plot_dir or sizes):
         raise click.UsageError("--settle-more only settles the large bench foam; "
                                "run the report without it")
 
@@ -186,7 +188,7 @@ def bench(quick, sections, as_json, csv_dir, md_file, plot_dir, settle_minutes):
         from .bench.runner import run_bench
         run_bench(quick=quick, sections=sections or ("timing", "accuracy", "stability"),
                   as_json=as_json, csv_dir=csv_dir, md_file=md_file, plot_dir=plot_dir,
-                  echo=click.echo)
+                  echo=click.echo, sizes=list(sizes) or None)
     _run(body)
 
 

@@ -129,7 +129,16 @@ def test_a_settle_reports_its_progress(small_cache):
 
 
 @pytest.mark.parametrize("args", [["--settle-more", "1", "--quick"], ["--settle-more", "0"],
+                                  ["--settle-more", "1", "--size", "5"],
                                   ["--settle-more", "1", "--markdown", "x.md"]])
 def test_settle_more_refuses_what_it_does_not_do(args):
     res = foamsim("bench", *args)
     assert res.returncode == 2 and "--settle-more" in res.stderr
+
+
+def test_timing_can_be_asked_for_some_sizes_only():
+    res = foamsim("bench", "--quick", "--section", "timing", "--size", "10", "--size", "5", "--json",
+                  timeout=600)
+    assert res.returncode == 0, res.stderr
+    rows = json.loads(res.stdout)["timing"]["rows"]
+    assert [r["bubbles"] for r in rows] == [10, 5] and all(r["sim_steps_per_s"] > 0 for r in rows)

@@ -9,7 +9,8 @@ import time
 from .machine import machine_info, memory_pass_ms
 
 
-def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, echo) -> dict:
+def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, echo,
+              sizes=None) -> dict:
     log = (lambda msg: None) if as_json else echo
     ctx = None
     if "timing" in sections:
@@ -24,7 +25,7 @@ def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, 
     report["machine"]["memory_pass_ms"] = {"start": memory_pass_ms()}
     if "timing" in sections:
         from .timing import THESIS_HARDWARE, run_timing
-        report["timing"] = {"thesis_hardware": THESIS_HARDWARE, "rows": run_timing(quick, ctx, echo=log)}
+        report["timing"] = {"thesis_hardware": THESIS_HARDWARE, "rows": run_timing(quick, ctx, echo=log, sizes=sizes)}
     if "accuracy" in sections:
         from .accuracy import run_accuracy
         report["accuracy"] = run_accuracy(quick, echo=log)

@@ -205,8 +205,9 @@ def _rate(fn, min_time: float, max_reps: int) -> float:
     return 1.0 / best
 
 
-def run_timing(quick: bool, ctx=None, echo=None) -> list[dict]:
-    sizes = QUICK_SIZES if quick else FULL_SIZES
+def run_timing(quick: bool, ctx=None, echo=None, sizes=None) -> list[dict]:
+    """The timing rows for ``sizes`` (default: QUICK_SIZES or FULL_SIZES)."""
+    sizes = sizes or (QUICK_SIZES if quick else FULL_SIZES)
     min_time = 0.3 if quick else 2.0
     renderer = None
     rows = []
