@@ -232,7 +232,9 @@ def run_timing(quick: bool, ctx=None, echo=None, sizes=None) -> list[dict]:
             before = box["s"].p
             box["s"] = solver.step(box["s"])
             moves.append(np.linalg.norm(box["s"].p - before, axis=1) / model.radii)
-        steps_per_s = _throughput(sim, 2.5 * min_time, 3 if n > 10_000 else 50)
+        # at least 20 steps where a step may take seconds (a large foam, or one still moving:
+        # a 100,000-bubble step costs ~0.5 s at rest, ~10 s while most bubbles move)
+        steps_per_s = _throughput(sim, 2.5 * min_time, 20 if n > MAX_SETTLED_SIZE else 50)
         timed = np.array(moves)
         row = {"bubbles": n, "sim_steps_per_s": steps_per_s, "settle_steps": settled_for,
                # how the foam moved while it was timed
