@@ -104,11 +104,11 @@ def _load(path: str, model):
     """(state, calm) of a cached foam, or None where there is none of this model's size."""
     if not os.path.exists(path):
         return None
-    z = np.load(path)
-    if z["p"].shape != model.p0.shape:
-        return None
-    state = State(z["p"], z["v"], np.ones(len(z["p"]), bool), float(z["t"]), int(z["step"]))
-    return state, int(z["calm"]) if "calm" in z else 0
+    with np.load(path) as z:                       # closes the file (a sitting may rewrite it)
+        if z["p"].shape != model.p0.shape:
+            return None
+        state = State(z["p"], z["v"], np.ones(len(z["p"]), bool), float(z["t"]), int(z["step"]))
+        return state, int(z["calm"]) if "calm" in z else 0
 
 
 def _save(path: str, state, calm: int) -> None:
