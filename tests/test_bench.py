@@ -79,11 +79,16 @@ def small_cache(tmp_path, monkeypatch):
     return timing, tmp_path
 
 
+def settling_file(timing) -> str:
+    """The name of the 60-bubble foam's long-settle checkpoint."""
+    return os.path.basename(timing._cache_path(60, None))
+
+
 def test_settle_more_goes_on_from_its_checkpoint(small_cache):
     timing, folder = small_cache
     first = timing.settle_more(10.0, sizes=[60], max_steps=12)
     assert first == [{"bubbles": 60, "from_step": 3, "to_step": 15, "settled": False}]
-    saved = np.load(folder / "settling-v4-60.npz")
+    saved = np.load(folder / settling_file(timing))
     assert int(saved["step"]) == 15
     # a second sitting starts from the checkpoint: the same as stepping it on by hand
     _, model = timing.bench_model(60)
@@ -92,8 +97,8 @@ def test_settle_more_goes_on_from_its_checkpoint(small_cache):
     by_hand, taken, _ = timing.step_until_still(timing.FoamSolver(model), state, 5, calm)
     second = timing.settle_more(10.0, sizes=[60], max_steps=5)
     assert second[0]["from_step"] == 15 and second[0]["to_step"] == 20 and taken == 5
-    assert np.array_equal(np.load(folder / "settling-v4-60.npz")["p"], by_hand.p)
-    assert sorted(os.listdir(folder)) == ["settling-v4-60.npz"]        # no part files left
+    assert np.array_equal(np.load(folder / settling_file(timing))["p"], by_hand.p)
+    assert sorted(os.listdir(folder)) == [settling_file(timing)]        # no part files left
 
 
 def test_an_interrupted_settle_keeps_its_last_whole_checkpoint(small_cache, monkeypatch):
@@ -109,15 +114,15 @@ def test_an_interrupted_settle_keeps_its_last_whole_checkpoint(small_cache, monk
     monkeypatch.setattr(timing, "FoamSolver", Interrupted)
     with pytest.raises(KeyboardInterrupt):
         timing.settle_more(10.0, sizes=[60], max_steps=100)
-    assert int(np.load(folder / "settling-v4-60.npz")["step"]) == 13
-    assert sorted(os.listdir(folder)) == ["settling-v4-60.npz"]
+    assert int(np.load(folder / settling_file(timing))["step"]) == 13
+    assert sorted(os.listdir(folder)) == [settling_file(timing)]
 
 
 def test_a_settle_stops_at_its_deadline(small_cache):
     timing, folder = small_cache
     out = timing.settle_more(1e-9, sizes=[60])          # the deadline has passed at once
     assert out[0]["from_step"] == out[0]["to_step"] == 3
-    assert int(np.load(folder / "settling-v4-60.npz")["step"]) == 3
+    assert int(np.load(folder / settling_file(timing))["step"]) == 3
 
 
 def test_a_settle_reports_its_progress(small_cache):

@@ -42,7 +42,8 @@ SETTLE_AGAIN = 400           # steps a cached foam may take to settle again unde
 MAX_SETTLED_SIZE = 10_000    # larger foams settle for hours: in sittings (settle_more)
 CHECKPOINT_EVERY = 10        # steps between a long settle's checkpoints
 CACHE = os.path.join(os.path.expanduser("~"), ".cache", "foamsim", "bench")
-CACHE_VERSION = 4            # bump when the model changes what a settled foam is (4: default damping)
+CACHE_VERSION = 5            # bump when the model changes what a settled foam is (4: default damping,
+                             # 5: foams numbered in spatial order)
 
 FOAM_SCENE = """
 name: bench foam {n}
