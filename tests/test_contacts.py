@@ -209,6 +209,42 @@ def test_spring_of_a_bubble_coming_out_of_another_does_not_jump():
         assert len(w) == 1 and w[0] == 1.0                  # squeezed far below L: pushes in full
 
 
+def test_new_face_weights_keep_the_spring_arrays_while_no_face_comes_or_goes():
+    """_SpringSet.with_faces: where some weights change but no face appears or vanishes,
+    the springs are the same, and so are their pair arrays (the very objects: the
+    solver keeps its per-pair terms and matrix layout on identity). Where a face comes
+    or goes, the springs are made anew. Either way they equal a fresh set's, squeezed
+    pairs included."""
+    from foamcli.sim.contacts import _SpringSet
+    model = build_model(scene("foam: [{count: 200, radius: [0.04, 0.06], seed: 7}]"))
+    p, r = model.p0.copy(), model.radii
+    i, j = brute_force_overlaps(p, r)
+    face = face_weights(p, r, i, j)
+    i, j = i[face > 0], j[face > 0]                           # no pair without a face yet
+    face = face[face > 0]
+    p[j[0]] = p[i[0]] + 0.5 * (p[j[0]] - p[i[0]])           # one pair squeezed in full
+    rng = np.random.default_rng(1)
+    for squeezed in (False, True):
+        q = p if squeezed else model.p0
+        old = _SpringSet(r, i, j, face)
+        before = old.at(q)
+        changed = np.sort(rng.choice(len(i), 30, replace=False))
+        same = face.copy()
+        same[changed] = np.clip(same[changed] * rng.uniform(0.5, 1.0, 30), 1e-3, 1.0)
+        kept = old.with_faces(same, changed).at(q)
+        fresh = _SpringSet(r, i, j, same).at(q)
+        assert kept[0] is before[0] and kept[1] is before[1]
+        for a, b in zip(kept, fresh):
+            np.testing.assert_array_equal(a, b)
+        gone = same.copy()
+        gone[changed[:3]] = 0.0                                # three faces vanish
+        made = old.with_faces(same, changed).with_faces(gone, changed[:3]).at(q)
+        fresh = _SpringSet(r, i, j, gone).at(q)
+        assert made[0] is not before[0] and len(made[0]) < len(before[0])
+        for a, b in zip(made, fresh):
+            np.testing.assert_array_equal(a, b)
+
+
 def test_grown_foam_comes_to_rest():
     """A switched spring has no equilibrium at its switch: under the visible-wall test alone
     a random foam kept ~800 spring changes per 25 steps forever. With springs that fade

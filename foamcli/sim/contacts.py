@@ -286,9 +286,9 @@ class _SpringSet:
         self.soft = np.flatnonzero(face < 1.0)                 # where squeezing can add
         self.margin = OVERLAP_MARGIN * float(r.min())
         self._near_p = None
-        self._faces = None
-        self._faces_only = None
-        self._extra = None
+        self._faces = None           # the springs on a face (face > 0), their pairs
+        self._faces_only = None      # (i, j, weights) while nothing is squeezed
+        self._extra = None           # squeezed pairs with no face, and the springs with them
 
     def with_faces(self, face, changed):
         """This set with new face weights ``face`` where ``changed`` (indices; None: any):
@@ -310,9 +310,14 @@ class _SpringSet:
             slack = np.concatenate([old_slack[stay], slack])
             order = np.argsort(slack, kind="stable")
             new._near_soft, new._near_slack, new._near_p = near[order], slack[order], self._near_p
-        new._faces = None
-        new._faces_only = None
-        new._extra = None
+        new._faces = new._faces_only = new._extra = None
+        if changed is not None and self._faces is not None and np.array_equal(
+                face[changed] > 0.0, self.face[changed] > 0.0):
+            # no face came or went: the same springs, so the same pair arrays (the solver's
+            # per-pair terms and the matrix layout are kept while those stay identical)
+            new._faces, new._face_pairs = self._faces, self._face_pairs
+            if self._extra is not None:
+                new._extra, new._idx, new._pairs = self._extra, self._idx, self._pairs
         return new
 
     def _near(self, p):
@@ -339,19 +344,23 @@ class _SpringSet:
         x = np.clip((self.rest[s] - length) / (SQUEEZE * self.rest[s]), 0.0, 1.0)
         on = np.flatnonzero(x > 0.0)
         if self._faces is None:
-            self._faces = np.flatnonzero(self.face > 0.0)      # the springs on a face
+            f = self._faces = np.flatnonzero(self.face > 0.0)
+            self._face_pairs = (self.i[f], self.j[f])
         if len(on) == 0:                     # the common case: nothing squeezed
             if self._faces_only is None:
-                f = self._faces
-                self._faces_only = (self.i[f], self.j[f], self.face[f])
+                self._faces_only = (*self._face_pairs, self.face[self._faces])
             return self._faces_only
         order = np.argsort(s[on])            # s runs nearest first; springs run by pair
         x, q = x[on][order], s[on][order]
         extra = q[self.face[q] == 0.0]       # squeezed, with no face: springs of their own
         if self._extra is None or not np.array_equal(extra, self._extra):
             # the same pair arrays while the same springs exist (the assembler checks identity)
-            idx = np.insert(self._faces, np.searchsorted(self._faces, extra), extra)
-            self._extra, self._idx, self._pairs = extra, idx, (self.i[idx], self.j[idx])
+            if len(extra):
+                idx = np.insert(self._faces, np.searchsorted(self._faces, extra), extra)
+                pairs = (self.i[idx], self.j[idx])
+            else:                            # the springs on a face, as when nothing is squeezed
+                idx, pairs = self._faces, self._face_pairs
+            self._extra, self._idx, self._pairs = extra, idx, pairs
         weight = self.face[self._idx]
         at = np.searchsorted(self._idx, q)
         weight[at] = 1.0 - (1.0 - weight[at]) * (1.0 - x * x * (3.0 - 2.0 * x))
