@@ -369,6 +369,21 @@ def test_grown_foam_is_connected_without_deep_overlaps():
     assert np.all((r >= 0.02) & (r <= 0.05))
 
 
+def test_a_foam_is_numbered_along_a_space_filling_curve():
+    """spatial_order: the corners of a cube in Z order (x the lowest bit); a grown foam's
+    touching bubbles have nearby numbers, far nearer than in a random numbering."""
+    from foamcli.sim.foam import spatial_order
+    corners = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], float)
+    shuffled = np.random.default_rng(0).permutation(8)
+    assert np.array_equal(shuffled[spatial_order(corners[shuffled])], np.arange(8))
+    model = build_model(scene("foam: [{count: 2000, radius: [0.04, 0.06], seed: 2}]"))
+    i, j = ContactFinder(model.radii, "overlap").find(model.p0, np.ones(2000, bool))
+    gap = np.median(j - i)
+    rng = np.random.default_rng(1)
+    shuffled = rng.permutation(2000)[np.stack([i, j])]
+    assert gap < 0.1 * np.median(np.abs(shuffled[1] - shuffled[0])), gap
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_power_triangulation_and_overlap_graph_give_the_same_walls(seed):
     """The fast path (third bubbles from the regular triangulation) is exact, not a heuristic."""
