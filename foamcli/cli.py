@@ -179,11 +179,12 @@ def bench(quick, sections, as_json, csv_dir, md_file, plot_dir, sizes, settle_mi
         if settle_minutes is not None:
             from .bench.timing import settle_more
             done = settle_more(settle_minutes, echo=None if as_json else click.echo)
-            for r in done if not as_json else ():
-                click.echo(f"{r['bubbles']} bubbles: steps {r['from_step']} to {r['to_step']}, "
-                           + ("settled" if r["settled"] else "not settled yet"))
             if as_json:
                 click.echo(json.dumps(done, indent=1))
+                return
+            for r in done:
+                click.echo(f"{r['bubbles']} bubbles: steps {r['from_step']} to {r['to_step']}, "
+                           + ("settled" if r["settled"] else "not settled yet"))
             return
         from .bench.runner import run_bench
         run_bench(quick=quick, sections=sections or ("timing", "accuracy", "stability"),
