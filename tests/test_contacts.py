@@ -3,9 +3,13 @@ import numpy as np
 import pytest
 
 from foamcli import build_model, simulate
-from foamcli.sim.contacts import (FACE_RAMP, ContactFinder, _face_fraction, face_shares, face_weights,
-                                  visible_walls)
-from foamcli.walls import plane_basis, wall_planes
+from foamcli.sim.contacts import ContactFinder
+from foamcli.sim.forces import rest_length
+from foamcli.sim.neighbours import NeighbourList
+from foamcli.sim.springs import SpringSet
+from foamcli.walls.disk import face_fraction
+from foamcli.walls.faces import FACE_RAMP, face_shares, face_weights, visible_walls
+from foamcli.walls.planes import plane_basis, wall_planes
 from conftest import radius_of_gyration, scene
 
 
@@ -41,7 +45,7 @@ def test_neighbour_list_finds_exactly_the_overlapping_pairs():
     rng = np.random.default_rng(3)
     p = rng.uniform(-0.3, 0.3, (300, 3))
     r = rng.uniform(0.02, 0.06, 300)
-    finder = ContactFinder(r, "overlap")
+    finder = NeighbourList(r)
     alive = np.ones(300, bool)
     for step in range(5):     # moving a little: the list is reused, the answer stays exact
         got = finder.overlapping(p, alive)
@@ -58,7 +62,7 @@ def test_a_few_fast_bubbles_have_their_own_pairs_listed_again():
     n = 400
     p = rng.uniform(-0.3, 0.3, (n, 3))
     r = rng.uniform(0.03, 0.06, n)
-    finder = ContactFinder(r, "overlap")
+    finder = NeighbourList(r)
     alive = np.ones(n, bool)
     fast = rng.choice(n, 6, replace=False)
     heading = rng.normal(size=(6, 3))
@@ -79,7 +83,7 @@ def test_overlaps_stay_exact_while_only_pairs_near_touching_are_rechecked():
     rng = np.random.default_rng(8)
     p = rng.uniform(-0.2, 0.2, (200, 3))
     r = rng.uniform(0.03, 0.05, 200)
-    finder = ContactFinder(r, "overlap")
+    finder = NeighbourList(r)
     alive = np.ones(200, bool)
     finder.overlapping(p, alive)
     i, j = brute_force_overlaps(p, r)
@@ -153,7 +157,7 @@ SLIVER_RHO = 0.032909035684413564
 
 def test_face_area_of_a_sliver_with_a_line_grazing_its_corner():
     G, S = np.array(SLIVER_G), np.array(SLIVER_S)
-    exact = _face_fraction(G[None], S[None], np.array([SLIVER_RHO]), np.array([1.15e-7]))[0]
+    exact = face_fraction(G[None], S[None], np.array([SLIVER_RHO]), np.array([1.15e-7]))[0]
     rng = np.random.default_rng(0)
     samples = 400_000
     rad = SLIVER_RHO * np.sqrt(rng.uniform(0, 1, samples))
@@ -195,7 +199,6 @@ def test_spring_of_a_bubble_coming_out_of_another_does_not_jump():
     weight is 0, as it is just outside, where the disk is tiny (a held pair weighed 1, and
     the weight jumped to 0 as the sphere came out: a bubble of the 10k bench foam was
     thrown 0.2 radii in one step). The squeeze rule pushes it out all the while."""
-    from foamcli.sim.contacts import _SpringSet
     r = np.array([0.06, 0.02])
     inside = r[0] - r[1]                                    # d below this: sphere 1 held
     d = inside + np.linspace(-2e-4, 4e-4, 601)              # the ramp is ~1.5e-4 wide here
@@ -205,17 +208,16 @@ def test_spring_of_a_bubble_coming_out_of_another_does_not_jump():
     assert weights[-1] == 1.0 and np.max(np.abs(np.diff(weights))) < 0.02   # no jump at the surface
     for x in d[::60]:
         p = np.array([[0, 0, 0], [x, 0, 0]])
-        _, _, w = _SpringSet(r, i, j, face_weights(p, r, i, j)).at(p)
+        _, _, w = SpringSet(r, i, j, face_weights(p, r, i, j)).at(p)
         assert len(w) == 1 and w[0] == 1.0                  # squeezed far below L: pushes in full
 
 
 def test_new_face_weights_keep_the_spring_arrays_while_no_face_comes_or_goes():
-    """_SpringSet.with_faces: where some weights change but no face appears or vanishes,
+    """SpringSet.with_faces: where some weights change but no face appears or vanishes,
     the springs are the same, and so are their pair arrays (the very objects: the
     solver keeps its per-pair terms and matrix layout on identity). Where a face comes
     or goes, the springs are made anew. Either way they equal a fresh set's, squeezed
     pairs included."""
-    from foamcli.sim.contacts import _SpringSet
     model = build_model(scene("foam: [{count: 200, radius: [0.04, 0.06], seed: 7}]"))
     p, r = model.p0.copy(), model.radii
     i, j = brute_force_overlaps(p, r)
@@ -226,20 +228,20 @@ def test_new_face_weights_keep_the_spring_arrays_while_no_face_comes_or_goes():
     rng = np.random.default_rng(1)
     for squeezed in (False, True):
         q = p if squeezed else model.p0
-        old = _SpringSet(r, i, j, face)
+        old = SpringSet(r, i, j, face)
         before = old.at(q)
         changed = np.sort(rng.choice(len(i), 30, replace=False))
         same = face.copy()
         same[changed] = np.clip(same[changed] * rng.uniform(0.5, 1.0, 30), 1e-3, 1.0)
         kept = old.with_faces(same, changed).at(q)
-        fresh = _SpringSet(r, i, j, same).at(q)
+        fresh = SpringSet(r, i, j, same).at(q)
         assert kept[0] is before[0] and kept[1] is before[1]
         for a, b in zip(kept, fresh):
             np.testing.assert_array_equal(a, b)
         gone = same.copy()
         gone[changed[:3]] = 0.0                                # three faces vanish
         made = old.with_faces(same, changed).with_faces(gone, changed[:3]).at(q)
-        fresh = _SpringSet(r, i, j, gone).at(q)
+        fresh = SpringSet(r, i, j, gone).at(q)
         assert made[0] is not before[0] and len(made[0]) < len(before[0])
         for a, b in zip(made, fresh):
             np.testing.assert_array_equal(a, b)
@@ -305,7 +307,7 @@ def test_wall_behind_a_neighbour_is_hidden():
 
 def test_cube_formation_walls_do_not_flicker_with_tiny_motion():
     """Knife-edge of model.md §7: the wall decision must not depend on 1e-12 perturbations."""
-    from foamcli.sim.formations import formation_normals, rest_length
+    from foamcli.sim.formations import formation_normals
     r = 0.05
     p = np.vstack([formation_normals("cube") * rest_length(r, r), [[0, 0, 0]]])
     radii = np.full(7, r)
@@ -349,7 +351,7 @@ def test_500_bubble_foam_with_overlap_rule_collapses():
     final = radius_of_gyration(tr.positions[-1])
     assert final < 0.4 * packed
     p = tr.positions[-1]
-    finder = ContactFinder(tr.radii, "overlap")
+    finder = NeighbourList(tr.radii)
     i, _ = finder.overlapping(p, np.ones(len(p), bool))
     assert len(i) > 0.9 * len(p) * (len(p) - 1) / 2       # nearly every pair in contact
 
@@ -363,7 +365,6 @@ def test_grown_foam_is_connected_without_deep_overlaps():
     from scipy.sparse.csgraph import connected_components
     g = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(len(p), len(p)))
     assert connected_components(g, directed=False)[0] == 1
-    from foamcli.sim.formations import rest_length
     assert np.all(np.linalg.norm(p[j] - p[i], axis=1) >= 0.96 * rest_length(r[i], r[j]))
     np.testing.assert_allclose(p.mean(axis=0), [1, 2, 3], atol=1e-12)
     assert np.all((r >= 0.02) & (r <= 0.05))

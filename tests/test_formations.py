@@ -4,7 +4,8 @@ import pytest
 
 from foamcli import build_model, simulate
 from foamcli.scene.schema import FORMATION_KINDS
-from foamcli.sim.formations import cell_walls, formation_normals, shape_error
+from foamcli.sim.formations import formation_normals
+from shapes import cell_walls, shape_error
 from conftest import scene
 
 MAX_ANGLE_DEG = 1.5       # each wall normal within 1.5° of a face normal

@@ -4,8 +4,7 @@ import pytest
 import scipy.sparse.linalg as spla
 
 from foamcli import build_model, simulate
-from foamcli.sim.forces import Springs, damping_forces, degrees
-from foamcli.sim.formations import rest_length
+from foamcli.sim.forces import Springs, damping_forces, degrees, rest_length
 from foamcli.sim.integrators import FoamSolver
 from foamcli.sim.model import initial_state
 from foamcli.sim.system import solve
@@ -249,8 +248,8 @@ def test_threaded_products_equal_the_matrix():
 def test_work_split_over_threads_builds_the_same_system(monkeypatch):
     """From PARALLEL_MIN_ITEMS on, the spring geometry, the spring blocks, their sums per
     bubble and their placing in the matrix run in parts on several threads
-    (sim/parallel.in_parts): the system must be the very same, bit for bit."""
-    from foamcli.sim import parallel
+    (foamcli/parallel.in_parts): the system must be the very same, bit for bit."""
+    from foamcli import parallel
     model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
     state = initial_state(model)
     A1, b1, d1 = FoamSolver(model).build_system(state)

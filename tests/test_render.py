@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from foamcli.render.draw import WALL_TEXTURE_WIDTH, Renderer, frame_walls, storage_buffers_usable
+from foamcli.render.draw import WALL_TEXTURE_WIDTH, Renderer, storage_buffers_usable
 from foamcli.render.environment import resolve_environment
 from foamcli.sim.contacts import ContactFinder
+from foamcli.walls.frame import frame_walls
 from foamcli.sim.foam import grow_foam
 from conftest import ROOT, foamsim
 
@@ -76,7 +77,7 @@ def test_no_fragment_lies_beyond_a_wall(gl, surfaces, wall_buffer):
     radii = np.array([r1, r2])
     smoky = np.zeros(2, bool)
     alive = np.ones(2, bool)
-    walls = frame_walls(p, radii, smoky, alive, ContactFinder(radii, "walls"))
+    walls = frame_walls(p, radii, smoky, *ContactFinder(radii).find(p, alive))
     offsets, planes, _ = walls
     assert offsets.tolist() == [0, 1, 2]
     cam = {"position": [0.03, 0.12, 0.18], "target": [0.03, 0, 0], "up": [0, 1, 0], "fov": 50, "orbit": 0}
@@ -198,7 +199,7 @@ def test_smoky_bubble_is_milky_and_visible_through_clear_ones(gl):
     radii = np.array([0.04, 0.05])
     alive = np.ones(2, bool)
     cam = {"position": [0.0, 0.3, 0.3], "target": [0, 0, 0], "up": [0, 1, 0], "fov": 30, "orbit": 0}
-    walls = frame_walls(p, radii, np.array([True, False]), alive, ContactFinder(radii, "walls"))
+    walls = frame_walls(p, radii, np.array([True, False]), *ContactFinder(radii).find(p, alive))
     r = Renderer(gl, 96, 96, samples=1, smoke=True)
     smoky_img = r.draw(p, radii, np.array([True, False]), alive, walls, cam, 0.0, 0.2).astype(int)
     clear_img = r.draw(p, radii, np.array([False, False]), alive, walls, cam, 0.0, 0.2).astype(int)
@@ -212,7 +213,7 @@ def test_exact_and_mesh_surfaces_draw_the_same_bubbles(gl):
     radii = np.array([0.05, 0.04, 0.045])
     alive = np.ones(3, bool)
     cam = {"position": [0.05, 0.1, 0.25], "target": [0.03, 0.02, 0], "up": [0, 1, 0], "fov": 45, "orbit": 0}
-    walls = frame_walls(p, radii, np.zeros(3, bool), alive, ContactFinder(radii, "walls"))
+    walls = frame_walls(p, radii, np.zeros(3, bool), *ContactFinder(radii).find(p, alive))
     ids = {}
     for surfaces in ("exact", "mesh"):
         _, ids[surfaces] = Renderer(gl, 160, 120, samples=1, surfaces=surfaces).id_buffer(
@@ -231,7 +232,7 @@ def test_wall_buffers_and_wall_textures_draw_the_same_frame(gl, surfaces):
     p, radii = grow_foam(300, 0.03, 0.05, (0, 0, 0), np.random.default_rng(4))
     alive = np.ones(len(radii), bool)
     smoky = np.arange(len(radii)) % 7 == 0
-    walls = frame_walls(p, radii, smoky, alive, ContactFinder(radii, "walls"))
+    walls = frame_walls(p, radii, smoky, *ContactFinder(radii).find(p, alive))
     assert len(walls[1]) > WALL_TEXTURE_WIDTH
     cam = {"position": [0.9, 0.5, 0.9], "target": [0, 0, 0], "up": [0, 1, 0], "fov": 40, "orbit": 0}
     frames = [Renderer(gl, 160, 120, samples=2, smoke=True, surfaces=surfaces, wall_buffer=b)

@@ -1,13 +1,15 @@
-"""The regular triangulation kept across steps (sim/triangulation.py) and the finder's
+"""The regular triangulation kept across steps (walls/triangulation.py) and the finder's
 incremental decisions built on it: both must equal what a fresh computation gives."""
 import numpy as np
 import pytest
 
 from foamcli import build_model
-from foamcli.sim.contacts import ContactFinder, face_weights
+from foamcli.sim.contacts import ContactFinder
 from foamcli.sim.integrators import FoamSolver
 from foamcli.sim.model import initial_state
-from foamcli.sim.triangulation import RegularTriangulation
+from foamcli.sim.springs import SpringSet
+from foamcli.walls.faces import face_weights
+from foamcli.walls.triangulation import RegularTriangulation
 from conftest import scene
 
 
@@ -83,7 +85,7 @@ def test_incremental_face_weights_equal_fresh_ones(settling_foam):
         moved = rng.choice(len(r), len(r) // 10, replace=False)
         p[moved] += rng.normal(0.0, 0.004, (len(moved), 3))
         finder.springs(p, alive)
-        i, j = finder.overlapping(p, alive)
+        i, j = finder.neighbours.overlapping(p, alive)
         fresh = face_weights(p, r, i, j)
         np.testing.assert_allclose(finder._weights, fresh, rtol=0, atol=1e-12)
     assert finder._triangulation.flips > 0
@@ -92,8 +94,7 @@ def test_incremental_face_weights_equal_fresh_ones(settling_foam):
 
 def test_springs_with_carried_near_scan_equal_fresh_ones(settling_foam):
     """When only weights change, the spring set keeps its scan for squeezed pairs
-    (_SpringSet.with_faces): what it hands out must equal a freshly built set's."""
-    from foamcli.sim.contacts import _SpringSet
+    (SpringSet.with_faces): what it hands out must equal a freshly built set's."""
     r, frames = settling_foam
     p = frames[-1].copy()
     alive = np.ones(len(r), bool)
@@ -110,7 +111,7 @@ def test_springs_with_carried_near_scan_equal_fresh_ones(settling_foam):
         kept = finder._springs_of
         if before[0] is not None and kept is not before[0] and finder._vis_pairs is before[1]:
             carried += 1
-        fresh = _SpringSet(r, kept.i, kept.j, finder._weights).at(p)
+        fresh = SpringSet(r, kept.i, kept.j, finder._weights).at(p)
         for got, want in zip((i, j, w), fresh):
             np.testing.assert_array_equal(got, want)
     assert carried > 5
@@ -118,16 +119,17 @@ def test_springs_with_carried_near_scan_equal_fresh_ones(settling_foam):
 
 def test_walls_decided_in_parts_equal_one_pass(settling_foam, monkeypatch):
     """From VISIBILITY_PARALLEL_MIN walls on, the finder decides them in one part per core
-    (contacts._face_weights_in_parts): every weight must be the one a single pass gives
+    (walls/faces.face_weights_in_parts): every weight must be the one a single pass gives
     (to rounding: a batch is padded to its own widest face, so sums run another way)."""
-    from foamcli.sim import contacts, parallel
+    from foamcli import parallel
+    from foamcli.walls import faces
     r, frames = settling_foam
     p = frames[-1]
     alive = np.ones(len(r), bool)
     monkeypatch.setattr(parallel, "threads", lambda: 3)          # uneven parts, any machine
-    monkeypatch.setattr(contacts, "VISIBILITY_PARALLEL_MIN", 10)
+    monkeypatch.setattr(faces, "VISIBILITY_PARALLEL_MIN", 10)
     finder = ContactFinder(r)
     finder.springs(p, alive)
-    i, j = finder.overlapping(p, alive)
+    i, j = finder.neighbours.overlapping(p, alive)
     assert len(i) > 1000
     np.testing.assert_allclose(finder._weights, face_weights(p, r, i, j), rtol=0, atol=1e-12)

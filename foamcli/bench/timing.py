@@ -259,7 +259,8 @@ def run_timing(quick: bool, ctx=None, echo=None, sizes=None) -> list[dict]:
             row["thesis_method_steps_per_s"] = _rate(dense, min_time, 20)
             row["speedup_vs_thesis_method"] = steps_per_s / row["thesis_method_steps_per_s"]
         if ctx is not None and n <= DRAW_LIMIT:
-            from ..render.draw import Renderer, frame_walls
+            from ..render.draw import Renderer
+            from ..walls.frame import frame_walls
             from ..render.environment import resolve_environment
             from ..sim.contacts import ContactFinder
             if renderer is None:
@@ -273,7 +274,7 @@ def run_timing(quick: bool, ctx=None, echo=None, sizes=None) -> list[dict]:
 
             def draw_only():
                 s = box["s"]
-                walls = frame_walls(s.p, model.radii, smoky, s.alive, finder)
+                walls = frame_walls(s.p, model.radii, smoky, *finder.find(s.p, s.alive))
                 renderer.draw(s.p, model.radii, smoky, s.alive, walls, cam, 0.0, extent)
 
             def both():

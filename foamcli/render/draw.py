@@ -322,18 +322,3 @@ class Renderer:
         ctx.disable(mgl.DEPTH_TEST)
         data = np.frombuffer(tex.read(), np.float32).reshape(self.height, self.width, 4)[::-1]
         return data[..., :3].copy(), data[..., 3].astype(np.int64) - 1
-
-
-def frame_walls(p, r, smoky, alive, finder):
-    """Walls of one frame for the shaders: (offsets (n+1,), planes (w, 4), flags (w,)).
-
-    ``finder`` is a ContactFinder; its pairs are the shared walls. A clear bubble draws
-    a shared film only if it has the lower index (a wall is one film, not two), or if
-    the other bubble is smoky (whose milky face is drawn by the smoky bubble itself).
-    """
-    from ..walls import per_bubble_walls
-    i, j = finder.find(p, alive)
-    offsets, planes, other = per_bubble_walls(p, r, i, j, len(p))
-    owner = np.repeat(np.arange(len(p)), np.diff(offsets))
-    flags = (smoky[owner] | smoky[other] | (owner < other)).astype(np.float32)
-    return offsets, planes.astype(np.float32), flags

@@ -92,7 +92,8 @@ class RenderJob:
             if not todo:
                 return []
         from .context import describe, make_context
-        from .draw import Renderer, frame_walls
+        from .draw import Renderer
+        from ..walls.frame import frame_walls
         from .environment import resolve_environment
         from ..sim.contacts import ContactFinder
         ctx = ctx or make_context()
@@ -121,7 +122,7 @@ class RenderJob:
                     extent = self._extent0            # set by _states: frame 0's, whatever is drawn
                     bar = Progress(f"rendering {os.path.basename(self.output)}", len(todo),
                                    enabled=progress)
-                walls = frame_walls(p, radii, smoky, alive, finder)
+                walls = frame_walls(p, radii, smoky, *finder.find(p, alive))
                 image = renderer.draw(p, radii, smoky, alive, walls, cam, t, extent)
                 if self.fmt == "png":
                     writer.write_frame(frame, image)

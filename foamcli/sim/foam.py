@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .formations import rest_length
+from .forces import rest_length
 
 _TRIES = 24          # candidate places per bubble and batch
 _NEIGHBOURS = 24     # nearest cluster bubbles checked for each candidate

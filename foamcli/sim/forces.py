@@ -7,10 +7,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .formations import rest_length
-from .parallel import in_parts
+from ..parallel import in_parts
 
 COINCIDENT = 1e-9     # centres closer than this x rest length are treated as coincident
+
+
+def rest_length(r1, r2):
+    """Plateau rest length of a spring between radii r1, r2: L² = r1² + r2² - r1 r2 (thesis 5.2)."""
+    return np.sqrt(r1 * r1 + r2 * r2 - r1 * r2)
 
 
 def scatter(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:

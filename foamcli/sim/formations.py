@@ -41,35 +41,3 @@ _NORMALS = {
 def formation_normals(kind: str) -> np.ndarray:
     """Unit face normals of the formation's polyhedron, (k, 3), in spawn order."""
     return _NORMALS[kind].copy()
-
-
-def rest_length(r1, r2):
-    """Plateau rest length of a spring between radii r1, r2: L² = r1² + r2² - r1 r2 (thesis 5.2)."""
-    return np.sqrt(r1 * r1 + r2 * r2 - r1 * r2)
-
-
-def cell_walls(p: np.ndarray, radii: np.ndarray, alive: np.ndarray, index: int):
-    """Visible walls of bubble ``index``: unit normals (k, 3) and distances from its centre (k,)."""
-    from ..walls import wall_planes
-    from .contacts import ContactFinder
-    i, j = ContactFinder(radii, "walls").find(p, alive)
-    mine = (i == index) | (j == index)
-    other = np.where(i[mine] == index, j[mine], i[mine])
-    me = np.full(len(other), index)
-    n, c, _ = wall_planes(p, radii, me, other)
-    return n, c
-
-
-def shape_error(kind: str, normals: np.ndarray, distances: np.ndarray):
-    """How far a cell is from the formation's polyhedron.
-
-    Returns (wall count - face count, largest angle in degrees between a face normal
-    and its nearest wall normal, spread of wall distances max/min - 1).
-    """
-    faces = formation_normals(kind)
-    if len(normals) == 0:
-        return -len(faces), 180.0, np.inf
-    cos = np.clip(faces @ normals.T, -1.0, 1.0)
-    worst = float(np.degrees(np.arccos(cos.max(axis=1))).max())
-    spread = float(distances.max() / distances.min() - 1.0)
-    return len(normals) - len(faces), worst, spread

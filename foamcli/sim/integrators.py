@@ -17,10 +17,9 @@ import numpy as np
 
 from ..errors import SimulationError
 from .contacts import ContactFinder
-from .formations import rest_length
-from .forces import Springs, anchor_forces, damping_forces, degrees, laplacian_weights
+from .forces import Springs, rest_length, anchor_forces, damping_forces, degrees, laplacian_weights
 from .model import Model, State
-from .parallel import in_parts
+from ..parallel import in_parts
 from .system import BlockAssembler, PastSolutions, solve
 
 INTEGRATORS = ("backward-euler", "thesis", "symplectic-euler")

@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .formations import formation_normals, rest_length
+from .forces import rest_length
+from .formations import formation_normals
 from .foam import grow_foam
 
 AIR_DENSITY = 1.2          # kg/m³ at room temperature

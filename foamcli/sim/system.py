@@ -14,7 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .parallel import in_parts, pool as _pool, threads as _threads
+from ..parallel import in_parts, pool as _pool, threads as _threads
 
 
 try:                               # scipy's private kernel (row_split); a later scipy may move it

@@ -1,7 +1,7 @@
 """Shared walls of touching bubbles: the radical plane of two spheres (thesis 4.8-4.10).
 
-Pure numpy: the simulator uses it to decide which walls are visible, the renderer to
-flatten bubbles onto them.
+The simulator decides which walls are visible on them (faces.py), the renderer flattens
+bubbles onto them (frame.py).
 """
 from __future__ import annotations
 
@@ -35,24 +35,3 @@ def plane_basis(n: np.ndarray):
     u1 = np.cross(n, helper)
     u1 /= np.linalg.norm(u1, axis=1, keepdims=True)
     return u1, np.cross(n, u1)
-
-
-def per_bubble_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray, n_bubbles: int):
-    """Walls grouped by bubble, as the renderer wants them.
-
-    Returns offsets (n+1,), planes (2m, 4) with rows (nx, ny, nz, delta) such that a
-    point x of bubble b lies on its side of the wall when ``n · x <= delta``, and the
-    other bubble of each wall (2m,). Bubble b's walls are rows offsets[b]:offsets[b+1].
-    """
-    n, c, _ = wall_planes(p, r, i, j)
-    owner = np.concatenate([i, j])
-    other = np.concatenate([j, i])
-    normal = np.concatenate([n, -n])
-    # n·x = n·p_i + c_i for i; for j the same plane with -n: -n·x = -(n·p_i + c_i)
-    delta_i = np.einsum("ij,ij->i", n, p[i]) + c
-    delta = np.concatenate([delta_i, -delta_i])
-    order = np.argsort(owner, kind="stable")
-    counts = np.bincount(owner, minlength=n_bubbles)
-    offsets = np.concatenate([[0], np.cumsum(counts)])
-    planes = np.concatenate([normal, delta[:, None]], axis=1)[order]
-    return offsets, planes, other[order]

@@ -1,0 +1,141 @@
+"""Which pairs of bubbles overlap: a Verlet neighbour list (model.md §2).
+
+Pairs are found with a cKDTree and kept as candidates within r_i + r_j + skin, as
+molecular-dynamics codes do: a bubble's pairs are listed again once it has moved a
+third of the skin (candidates). The overlapping pairs are exact at every call, and
+cheap while a foam rests (overlapping).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+SKIN = 0.3                   # Verlet skin, in units of the largest radius
+RELIST_FRACTION = 0.1        # more bubbles than this share moving a third of it: a new list
+OVERLAP_MARGIN = 0.05        # x min radius: pairs this near touching are re-checked every step
+
+
+class NeighbourList:
+    """The overlapping pairs of one model's bubbles, kept across steps; counts its work."""
+
+    def __init__(self, radii: np.ndarray):
+        self.r = np.asarray(radii, dtype=float)
+        self.skin = SKIN * float(self.r.max()) if len(self.r) else 0.0
+        self._list_p = None          # each bubble's position when its pairs were last listed
+        self._list_alive = None
+        self._cand = (np.zeros(0, int), np.zeros(0, int))
+        self._overlap = None         # the last full overlap pass (see overlapping)
+        self.list_builds = 0         # whole lists made
+        self.relists = 0             # lists with some bubbles' pairs made again
+
+    def candidates(self, p: np.ndarray, alive: np.ndarray):
+        """Candidate pairs (i < j) of alive bubbles within r_i + r_j + skin, sorted.
+
+        Each bubble has its own reference, its position when its pairs were last listed.
+        A bubble that has moved a third of the skin from it has its pairs listed again
+        (all of them, from a fresh tree); once a pair is listed, the end listed later has
+        moved less than skin/3 since, the other less than 2 skin/3 (skin/3 before, skin/3
+        after), so no pair left out can overlap yet. So a few fast bubbles in a large foam
+        cost their own pairs, not a new list (1.1 s at 100,000 bubbles); where many move,
+        or bubbles spawn, the whole list is made again."""
+        if self._list_p is None or not np.array_equal(alive, self._list_alive):
+            fast = None
+        else:
+            moved2 = np.sum((p - self._list_p) ** 2, axis=1)
+            fast = np.flatnonzero(alive & (moved2 > (self.skin / 3.0) ** 2))
+            if len(fast) == 0:
+                return self._cand
+            if len(fast) > RELIST_FRACTION * np.count_nonzero(alive):
+                fast = None
+        idx = np.flatnonzero(alive)
+        reach = 2.0 * float(self.r[idx].max()) + self.skin if len(idx) else 0.0
+        if fast is None:
+            if len(idx) < 2:
+                pairs = np.zeros((0, 2), int)
+            else:
+                pairs = idx[cKDTree(p[idx]).query_pairs(reach, output_type="ndarray")]
+            self._cand = _within_reach(p, self.r, pairs[:, 0], pairs[:, 1], self.skin)
+            self._list_p, self._list_alive = p.copy(), alive.copy()
+            self.list_builds += 1
+        else:
+            self._cand = self._relist(p, idx, fast, reach)
+            self._list_p[fast] = p[fast]
+            self.relists += 1
+        return self._cand
+
+    def _relist(self, p, idx, fast, reach):
+        """The candidate pairs with the pairs of bubbles ``fast`` listed again at p."""
+        n = len(self.r)
+        near = cKDTree(p[fast]).sparse_distance_matrix(cKDTree(p[idx]), reach, output_type="ndarray")
+        a, b = fast[near["i"]], idx[near["j"]]
+        a, b = np.minimum(a, b), np.maximum(a, b)
+        keep = a != b
+        i, j = _within_reach(p, self.r, a[keep], b[keep], self.skin)
+        fresh = np.unique(i * n + j)                    # a pair of two fast bubbles comes twice
+        i, j = self._cand
+        is_fast = np.zeros(n, bool)
+        is_fast[fast] = True
+        old = (i * n + j)[~(is_fast[i] | is_fast[j])]
+        key = np.concatenate([old, fresh])
+        key.sort(kind="stable")
+        return key // n, key % n
+
+    def overlapping(self, p: np.ndarray, alive: np.ndarray):
+        """Pairs (i < j) of alive bubbles with |p_j - p_i| < r_i + r_j, sorted.
+
+        Exact every call, but cheap while a foam rests: after a full pass, only candidates
+        within OVERLAP_MARGIN of touching can change until some bubble has moved half of
+        it, and of those only the ones whose gap was under twice the farthest move since.
+        """
+        i, j = self.candidates(p, alive)
+        margin = OVERLAP_MARGIN * float(self.r.min()) if len(self.r) else 0.0
+        ov = self._overlap
+        moved2 = (np.max(np.sum((p - ov["p"]) ** 2, axis=1), initial=0.0)
+                  if ov is not None and ov["list"] is self._cand else np.inf)
+        if moved2 > (0.5 * margin) ** 2:
+            touch = self.r[i] + self.r[j]
+            gap = np.sqrt(_squared_distances(p, i, j)) - touch
+            keep = gap < 0.0
+            near = np.flatnonzero(np.abs(gap) < margin)
+            near = near[np.argsort(np.abs(gap[near]))]           # nearest to touching first
+            self._overlap = ov = {"list": self._cand, "p": p.copy(), "keep": keep,
+                                  "near": near, "slack": np.abs(gap[near]),
+                                  "touch2": touch[near] ** 2, "pairs": (i[keep], j[keep])}
+            return ov["pairs"]
+        # a gap changes by at most the two ends' moves
+        k = int(np.searchsorted(ov["slack"], 2.0 * np.sqrt(moved2), side="right"))
+        near = ov["near"][:k]
+        now = np.sum((p[j[near]] - p[i[near]]) ** 2, axis=1) < ov["touch2"][:k]
+        if not np.array_equal(now, ov["keep"][near]):
+            ov["keep"][near] = now
+            ov["pairs"] = (i[ov["keep"]], j[ov["keep"]])
+        return ov["pairs"]
+
+
+def _squared_distances(p, i, j):
+    """|p_j - p_i|², (m,), one coordinate at a time (no (m, 3) temporaries: 2-3x faster for
+    the millions of candidate pairs of a large foam)."""
+    d2 = np.zeros(len(i))
+    for c in range(p.shape[1]):
+        x = np.ascontiguousarray(p[:, c])
+        d = x.take(j)
+        d -= x.take(i)
+        d *= d
+        d2 += d
+    return d2
+
+
+def _within_reach(p, r, i, j, skin):
+    """The pairs (i < j) with |p_j - p_i| < r_i + r_j + skin, sorted by (i, j). One
+    coordinate at a time and sorted as one int64 key: at 100k bubbles the tree's 6.8M
+    pairs are filtered and sorted in 0.75 s, not 1.3-1.8 (arrays of (m, 3) and lexsort)."""
+    d2 = _squared_distances(p, i, j)
+    reach = r.take(i)
+    reach += r.take(j)
+    reach += skin
+    reach *= reach
+    keep = d2 < reach
+    n = len(r)
+    key = i[keep].astype(np.int64) * n + j[keep]
+    key.sort()
+    return key // n, key % n

@@ -1,0 +1,114 @@
+"""The springs of one set of face weights, and the squeeze rule (model.md §7).
+
+The contact finder (contacts.py) decides each overlapping pair's face weight; the
+spring set turns them into the springs at given positions: the pairs with a face, and
+any overlapping pair squeezed well below its rest length, which pushes.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .forces import rest_length
+from .neighbours import OVERLAP_MARGIN
+
+SQUEEZE = 0.2                # any overlap pushes in full once squeezed this x L below its rest length
+
+
+class SpringSet:
+    """The springs of one set of face weights (built when those change); ``at(p)`` adds
+    the squeeze rule and gives the springs at positions p.
+
+    A small bubble among larger ones can have its whole cell cut away (its power cell
+    empty): with no wall it would have no spring, stay where it is and vanish inside the
+    foam. So every overlapping pair also pushes once it is squeezed well below its rest
+    length: w = 1 - (1 - w_face)(1 - w_squeeze), w_squeeze a smoothstep from 0 at l = L
+    to 1 at l = (1 - SQUEEZE) L. It depends on the pair alone and only pushes (keeping
+    stretched overlaps would pull the foam in and collapse it), and a spring on a real
+    face (w_face = 1) is unchanged.
+    """
+
+    def __init__(self, r, i, j, face):
+        self.i, self.j, self.face = i, j, face
+        self.rest = rest_length(r[i], r[j])
+        self.soft = np.flatnonzero(face < 1.0)                 # where squeezing can add
+        self.margin = OVERLAP_MARGIN * float(r.min())
+        self._near_p = None
+        self._faces = None           # the springs on a face (face > 0), their pairs
+        self._faces_only = None      # (i, j, weights) while nothing is squeezed
+        self._extra = None           # squeezed pairs with no face, and the springs with them
+
+    def with_faces(self, face, changed):
+        """This set with new face weights ``face`` where ``changed`` (indices; None: any):
+        the near scan is carried over, so that deciding a few walls again does not scan
+        every soft pair again (~8 ms at 10k bubbles)."""
+        new = SpringSet.__new__(SpringSet)
+        new.i, new.j, new.face, new.rest, new.margin = self.i, self.j, face, self.rest, self.margin
+        soft = face < 1.0
+        new.soft = np.flatnonzero(soft)
+        new._near_p = None
+        if changed is not None and self._near_p is not None:
+            old, old_slack = self._near_soft, self._near_slack
+            stay = soft[old] & ~np.isin(old, changed, assume_unique=True)
+            c = changed[soft[changed]]
+            q = self._near_p
+            slack = np.linalg.norm(q[self.j[c]] - q[self.i[c]], axis=1) - self.rest[c]
+            c, slack = c[slack < self.margin], slack[slack < self.margin]
+            near = np.concatenate([old[stay], c])
+            slack = np.concatenate([old_slack[stay], slack])
+            order = np.argsort(slack, kind="stable")
+            new._near_soft, new._near_slack, new._near_p = near[order], slack[order], self._near_p
+        new._faces = new._faces_only = new._extra = None
+        if changed is not None and self._faces is not None and np.array_equal(
+                face[changed] > 0.0, self.face[changed] > 0.0):
+            # no face came or went: the same springs, so the same pair arrays (the solver's
+            # per-pair terms and the matrix layout are kept while those stay identical)
+            new._faces, new._face_pairs = self._faces, self._face_pairs
+            if self._extra is not None:
+                new._extra, new._idx, new._pairs = self._extra, self._idx, self._pairs
+        return new
+
+    def _near(self, p):
+        """The soft pairs that may be squeezed: those within ``margin`` of their rest length
+        at the last full scan (made again once some bubble has moved half of it), and of
+        those only the ones whose length was under rest + twice the farthest move since."""
+        moved2 = (np.max(np.sum((p - self._near_p) ** 2, axis=1), initial=0.0)
+                  if self._near_p is not None else np.inf)
+        if moved2 > (0.5 * self.margin) ** 2:
+            s = self.soft
+            slack = np.linalg.norm(p[self.j[s]] - p[self.i[s]], axis=1) - self.rest[s]
+            s, slack = s[slack < self.margin], slack[slack < self.margin]
+            order = np.argsort(slack, kind="stable")
+            self._near_soft, self._near_slack = s[order], slack[order]
+            self._near_p = p.copy()
+            moved2 = 0.0
+        k = int(np.searchsorted(self._near_slack, 2.0 * np.sqrt(moved2), side="right"))
+        return self._near_soft[:k]
+
+    def at(self, p):
+        """(i, j, weights) of the springs at positions p, sorted like the pairs."""
+        s = self._near(p)
+        length = np.linalg.norm(p[self.j[s]] - p[self.i[s]], axis=1)
+        x = np.clip((self.rest[s] - length) / (SQUEEZE * self.rest[s]), 0.0, 1.0)
+        on = np.flatnonzero(x > 0.0)
+        if self._faces is None:
+            f = self._faces = np.flatnonzero(self.face > 0.0)
+            self._face_pairs = (self.i[f], self.j[f])
+        if len(on) == 0:                     # the common case: nothing squeezed
+            if self._faces_only is None:
+                self._faces_only = (*self._face_pairs, self.face[self._faces])
+            return self._faces_only
+        order = np.argsort(s[on])            # s runs nearest first; springs run by pair
+        x, q = x[on][order], s[on][order]
+        extra = q[self.face[q] == 0.0]       # squeezed, with no face: springs of their own
+        if self._extra is None or not np.array_equal(extra, self._extra):
+            # the same pair arrays while the same springs exist (the assembler checks identity)
+            if len(extra):
+                idx = np.insert(self._faces, np.searchsorted(self._faces, extra), extra)
+                pairs = (self.i[idx], self.j[idx])
+            else:                            # the springs on a face, as when nothing is squeezed
+                idx, pairs = self._faces, self._face_pairs
+            self._extra, self._idx, self._pairs = extra, idx, pairs
+        weight = self.face[self._idx]
+        at = np.searchsorted(self._idx, q)
+        weight[at] = 1.0 - (1.0 - weight[at]) * (1.0 - x * x * (3.0 - 2.0 * x))
+        return self._pairs[0], self._pairs[1], weight

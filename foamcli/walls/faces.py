@@ -1,0 +1,239 @@
+"""Which walls are visible, and how much of each is a face (model.md §7).
+
+A wall is the disk where two spheres cross (planes.py). It is *visible* when some part
+of it is not cut away by the walls of a third bubble: decided exactly, as the
+feasibility of a disk intersected with half-planes (disk.py), so it looks at the whole
+disk, not at one point of it. The bubbles that can cut a wall are those overlapping
+both, or (in a foam of many bubbles) the ring of the pair's edge in the regular
+triangulation (triangulation.py).
+
+A spring that switches on and off with its wall has no equilibrium at the switch (a
+compressed pair pushes itself apart until its face vanishes, then drifts back: it
+flickered every step and a random foam never settled). So each spring is weighted by
+its face: the exact area of the face (face_shares), ramped smoothly to full strength
+at FACE_RAMP x π r_min², which nearly every real face exceeds (face_weights).
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..parallel import in_parts
+from .disk import CHUNK, disk_meets_halfplanes, face_fraction
+from .planes import plane_basis, wall_planes
+from .triangulation import RegularTriangulation
+
+VISIBILITY_SLACK = 1e-6      # a wall is visible while cut away by less than this x (r_i + r_j)
+VISIBILITY_PARALLEL_MIN = 2000   # walls decided in one part per core from this many on
+POWER_MIN_BUBBLES = 64       # below this, third bubbles come from the overlap graph
+POWER_MIN_FRACTION = 0.01    # one-off calls: triangulate when deciding this share of pairs or more
+FACE_RAMP = 0.02             # a spring's weight ramps up while its face grows to this x π r_min²
+AREA_CERTAIN = 0.05          # faces are measured exactly below this x π r_min² (> FACE_RAMP)
+
+
+def adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:
+    m = len(i)
+    return sp.csr_matrix((np.ones(2 * m, np.int8), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                         shape=(n, n))
+
+
+def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
+                  subset: np.ndarray | None = None, adj=None, third: str = "auto") -> np.ndarray:
+    """For overlapping pairs (i, j): whether their wall is visible, (m,) bool (see _faces)."""
+    return _faces(p, r, i, j, subset, adj, third, areas=None)[0]
+
+
+def face_weights_in_parts(p, r, i, j, subset, adj, triples, third) -> np.ndarray:
+    """face_weights of pairs ``subset``, one part per core: the visibility batches are
+    numpy (GIL released), so two threads decide the 10k foam's 63k walls in 200 ms, not 350."""
+    out = np.empty(len(subset))
+
+    def part(sl):
+        out[sl] = face_weights(p, r, i, j, subset=subset[sl], adj=adj, third=third, triples=triples)
+    in_parts(part, len(subset), VISIBILITY_PARALLEL_MIN)
+    return out
+
+
+def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
+                 subset: np.ndarray | None = None, adj=None, third: str = "auto",
+                 triples=None) -> np.ndarray:
+    """For overlapping pairs (i, j): the weight of their face's spring, (m,) in [0, 1].
+
+    A smooth ramp in the face's area a = A / (π min(r_i, r_j)²): 0 for a hidden wall,
+    1 from a = FACE_RAMP on, which nearly every real face exceeds, so that a spring fades
+    in and out with its face instead of switching (a switched spring has no equilibrium
+    at the switch: the pair flickers on and off every step and the foam never settles).
+    Measured against the smaller bubble rather than the wall's own disk, a spring also
+    fades in as two bubbles begin to touch (no jump in force at contact), and a small disk
+    that is cut does not make the weight steep. A pair where one sphere holds the other
+    has no face and weighs 0: it is pushed apart by the squeeze rule (sim/springs.py), which
+    is continuous there (a held pair weighing 1 made the weight jump from 1 to 0 as the
+    smaller sphere came out through the larger one's surface).
+    """
+    share = face_shares(p, r, i, j, subset, adj, third, exact_below=AREA_CERTAIN, triples=triples)
+    if subset is not None:
+        i, j = i[subset], j[subset]
+    _, _, rho2 = wall_planes(p, r, i, j)
+    x = np.clip(share * np.maximum(rho2, 0.0) / (FACE_RAMP * np.minimum(r[i], r[j]) ** 2), 0.0, 1.0)
+    return np.where(rho2 <= 0.0, 0.0, x * x * (3.0 - 2.0 * x))          # smoothstep
+
+
+def face_shares(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
+                subset: np.ndarray | None = None, adj=None, third: str = "auto",
+                exact_below: float = 1.0, triples=None) -> np.ndarray:
+    """For overlapping pairs (i, j): the share of each wall's disk that is their face, (m,).
+
+    0 for a hidden wall, 1 for a wall no third bubble cuts (or one sphere inside the other).
+    A face that provably has an area of at least ``exact_below`` x π min(r_i, r_j)² may
+    be given as 1: the exact area is computed only where it could matter.
+    """
+    return _faces(p, r, i, j, subset, adj, third, areas=exact_below, triples=triples)[1]
+
+
+def _wants_power(n_bubbles: int, asked: int, pairs: int) -> bool:
+    """Whether third bubbles for ``asked`` of ``pairs`` pairs come from the triangulation."""
+    return n_bubbles >= POWER_MIN_BUBBLES and asked >= POWER_MIN_FRACTION * pairs
+
+
+def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None):
+    """(visible (m,) bool, visible share of the disk (m,) float or None) for pairs (i, j);
+    shares are computed (exactly below ``areas``, see face_shares) unless areas is None.
+
+    ``i, j`` must be all the overlapping pairs (they define who can cut a wall);
+    ``subset`` restricts the answer to those pair indices (the result then has their length).
+    ``third``: where the bubbles that may cut a wall come from: ``overlap`` (every bubble
+    overlapping both), ``power`` (the ring of the pair's edge in the regular
+    triangulation, see power_triples), or ``auto`` (power for many pairs of many bubbles).
+    ``triples``: power_triples' answer for all the pairs (i, j), if the caller has it.
+
+    A point x of the wall of i and j belongs to their shared face unless a third bubble
+    k has a smaller power there: |x-p_k|² - r_k² < |x-p_i|² - r_i² (= that of j on the
+    wall). Only bubbles k overlapping both i and j can do that. In the wall's plane each
+    such k is a half-plane; the face is non-empty iff the disk meets all of them. A pair
+    where one sphere holds the other (no circle of contact) counts as a contact, so the
+    spring can push them apart.
+    """
+    n_b = len(r)
+    asked = len(i) if subset is None else len(subset)
+    use_power = triples is not None or third == "power" or (
+        third == "auto" and _wants_power(n_b, asked, len(i)))
+    if use_power and triples is None:
+        # the triangulation is of every bubble in a contact, whichever pairs are asked about
+        in_contact = np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=n_b))
+        triples = power_triples(p, r, i, j, in_contact)
+    i_all, j_all = i, j
+    if subset is not None:
+        if triples is not None:                      # keep the subset's pairs, renumbered
+            q, k, adjacent = triples
+            where = np.full(len(i), -1)
+            where[subset] = np.arange(len(subset))
+            mine = where[q] >= 0
+            triples = (where[q[mine]], k[mine], adjacent[subset])
+        i, j = i[subset], j[subset]
+    m = len(i)
+    normal, c, rho2 = wall_planes(p, r, i, j)
+    visible = np.ones(m, bool)
+    fraction = np.ones(m) if areas is not None else None
+    held = rho2 <= 0.0
+    rho = np.sqrt(np.maximum(rho2, 0.0))
+    if m == 0:
+        return visible, fraction
+    q = k = None
+    if triples is not None:
+        q, k, adjacent = triples
+        visible[~adjacent] = False            # no face in the power diagram at all
+    if q is None:
+        # third bubbles overlapping both: nonzeros of A[i] * A[j]
+        if adj is None:
+            adj = adjacency(i_all, j_all, n_b)
+        common = adj[i].multiply(adj[j]).tocoo()
+        q, k = common.row, common.col
+    if len(q) == 0:
+        return visible, fraction
+    u1, u2 = plane_basis(normal)
+    e = p[k] - p[i[q]]                               # (t, 3), relative to p_i for precision
+    # 2 z·e <= |e|² - r_k² + r_i² with z = c n + a u1 + b u2 in the wall's plane
+    g = 2.0 * np.stack([np.einsum("ij,ij->i", u1[q], e), np.einsum("ij,ij->i", u2[q], e)], 1)
+    s = np.sum(e * e, 1) - r[k] ** 2 + r[i[q]] ** 2 - 2.0 * c[q] * np.einsum("ij,ij->i", normal[q], e)
+    gn = np.linalg.norm(g, axis=1)
+    scale = r[i[q]] + r[j[q]]
+    flat = gn < 1e-12 * scale                         # k on the line through i and j
+    dist = np.where(flat, np.where(s >= 0, np.inf, -np.inf), s / np.maximum(gn, 1e-300))
+    killed = dist <= -rho[q]                          # this half-plane misses the disk
+    visible[q[killed]] = False
+    cuts = ~killed & (dist < rho[q]) & ~flat & visible[q]
+    q, gu, dist = q[cuts], g[cuts] / gn[cuts, None], dist[cuts]
+    # per pair, the cutting lines sorted from the deepest cut outwards, padded to one width
+    # (one float key, pair + depth in [0, 1): the order within a pair only guides the
+    # active set of disk_meets_halfplanes, so ties that rounding merges do not matter)
+    order = np.argsort(q + 0.5 * (1.0 + dist / rho[q]) * (1.0 - 1e-9), kind="stable")
+    q, gu, dist = q[order], gu[order], dist[order]
+    start = np.flatnonzero(np.r_[True, q[1:] != q[:-1]]) if len(q) else np.zeros(0, int)
+    pairs, count = q[start], np.diff(np.r_[start, len(q)])
+    width = int(count.max()) if len(count) else 0
+    slot = np.arange(len(q)) - np.repeat(start, count)
+    G = np.tile([1.0, 0.0], (len(pairs), width, 1))
+    S = np.full((len(pairs), width), np.inf)
+    G[np.repeat(np.arange(len(pairs)), count), slot] = gu
+    S[np.repeat(np.arange(len(pairs)), count), slot] = dist
+    rho_p = rho[pairs]
+    tol = VISIBILITY_SLACK * (r[i[pairs]] + r[j[pairs]])
+    visible[pairs], depth = disk_meets_halfplanes(G, S, rho_p, tol)
+    visible[held] = True
+    if areas is not None:
+        fraction[~visible] = 0.0
+        # a face that holds a disk of radius sqrt(areas) r_min has at least that area over
+        # π r_min²: the exact area is needed only below
+        seen = visible[pairs] & (depth < np.sqrt(areas) * np.minimum(r[i[pairs]], r[j[pairs]]))
+        # O(lines²) per face: batch faces with similar numbers of lines, not all padded
+        # to the most crowded one
+        at = np.flatnonzero(seen)
+        at = at[np.argsort(count[at], kind="stable")]
+        for lo in range(0, len(at), CHUNK):
+            idx = at[lo:lo + CHUNK]
+            wide = int(count[idx].max())
+            fraction[pairs[idx]] = face_fraction(G[idx, :wide], S[idx, :wide], rho_p[idx], tol[idx])
+        fraction[held] = 1.0
+    return visible, fraction
+
+
+def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
+                  points: np.ndarray | None = None, rings=None):
+    """Third bubbles that bound each pair's face, from the regular triangulation.
+
+    A pair (i, j) has a face only if it is an edge of the regular triangulation (the
+    power diagram's dual, see triangulation.py), and its face is bounded by the ring of
+    bubbles around that edge, so only those can cut its disk. ``rings``: the
+    triangulation's (e0, e1, third), as RegularTriangulation.rings() gives them; else it
+    is built here of ``points`` (default: the bubbles of the pairs), which must hold every
+    bubble that can cut the pairs' walls, so asking about a few pairs still needs the
+    whole foam's triangulation. Returns (pair index q, third bubble k, adjacent (m,) bool),
+    or None when qhull cannot triangulate (too few or degenerate points). Where points are
+    exactly cospherical (symmetric formations) qhull's triangulation can drop edges whose
+    faces have zero area; that is why small systems use the overlap graph
+    (POWER_MIN_BUBBLES).
+    """
+    if rings is None:
+        alive = (np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=len(r)))
+                 if points is None else points)
+        tri = RegularTriangulation(r)
+        if not tri.build(p, alive):
+            return None
+        rings = tri.rings()
+    e0, e1, third = rings
+    n = len(r)
+    key = e0 * n + e1
+    # looked up in key order, so that the search walks the pairs once (100k bubbles:
+    # 3.3M ring entries in 2.7M pairs, 0.6-1.0 s unsorted, 0.3 sorted first)
+    by_key = np.argsort(key, kind="stable")
+    key, third = key[by_key], third[by_key]
+    pair_key = i * n + j                     # sorted (i, j) as the finder makes them
+    order = np.argsort(pair_key) if np.any(np.diff(pair_key) < 0) else None
+    sorted_pairs = pair_key if order is None else pair_key[order]
+    at = np.minimum(np.searchsorted(sorted_pairs, key), len(pair_key) - 1)
+    hit = sorted_pairs[at] == key
+    q = at[hit] if order is None else order[at[hit]]
+    k = third[hit]
+    adjacent = np.zeros(len(i), bool)
+    adjacent[q] = True                       # every edge of a triangle has a third
+    return q, k, adjacent

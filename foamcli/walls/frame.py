@@ -1,0 +1,45 @@
+"""A frame's walls, packed for the shaders (shaders/walls.glsl): plain arrays.
+
+The renderer takes these arrays and nothing else of the walls: every bubble's list of
+planes, and for each plane whether that bubble draws the film there.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .planes import wall_planes
+
+
+def per_bubble_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray, n_bubbles: int):
+    """Walls grouped by bubble, as the renderer wants them.
+
+    Returns offsets (n+1,), planes (2m, 4) with rows (nx, ny, nz, delta) such that a
+    point x of bubble b lies on its side of the wall when ``n · x <= delta``, and the
+    other bubble of each wall (2m,). Bubble b's walls are rows offsets[b]:offsets[b+1].
+    """
+    n, c, _ = wall_planes(p, r, i, j)
+    owner = np.concatenate([i, j])
+    other = np.concatenate([j, i])
+    normal = np.concatenate([n, -n])
+    # n·x = n·p_i + c_i for i; for j the same plane with -n: -n·x = -(n·p_i + c_i)
+    delta_i = np.einsum("ij,ij->i", n, p[i]) + c
+    delta = np.concatenate([delta_i, -delta_i])
+    order = np.argsort(owner, kind="stable")
+    counts = np.bincount(owner, minlength=n_bubbles)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    planes = np.concatenate([normal, delta[:, None]], axis=1)[order]
+    return offsets, planes, other[order]
+
+
+def frame_walls(p, r, smoky, i, j):
+    """Walls of one frame for the shaders: (offsets (n+1,), planes (w, 4) float32,
+    flags (w,) float32), for the shared walls of pairs (i, j) (the springs at p).
+
+    A clear bubble draws a shared film only if it has the lower index (a wall is one film,
+    not two), or if the other bubble is smoky (whose milky face is drawn by the smoky
+    bubble itself).
+    """
+    offsets, planes, other = per_bubble_walls(p, r, i, j, len(p))
+    owner = np.repeat(np.arange(len(p)), np.diff(offsets))
+    flags = (smoky[owner] | smoky[other] | (owner < other)).astype(np.float32)
+    return offsets, planes.astype(np.float32), flags
