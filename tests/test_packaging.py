@@ -19,4 +19,5 @@ def test_wheel_contains_every_resource(tmp_path):
             if path.endswith(".py"):
                 continue
             assert f"foamcli/{folder}/{os.path.basename(path)}" in names, path
-    assert "foamcli/render/draw.py" in names and "foamcli/sim/contacts.py" in names
+    for path in glob.glob(os.path.join(ROOT, "foamcli", "**", "*.py"), recursive=True):
+        assert os.path.relpath(path, ROOT).replace(os.sep, "/") in names, path
