@@ -11,7 +11,7 @@ import os
 from .errors import FoamError
 
 
-def temp_name(path: str) -> str:
+def _temp_name(path: str) -> str:
     folder, name = os.path.split(os.path.abspath(path))
     stem, ext = os.path.splitext(name)
     # keep the extension last: ffmpeg and Pillow pick the format from it
@@ -27,7 +27,7 @@ def atomic_path(path: str | os.PathLike):
         raise FoamError(f"foamsim: cannot write {path}: folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
         raise FoamError(f"foamsim: cannot write {path}: folder {folder} is not writable")
-    tmp = temp_name(path)
+    tmp = _temp_name(path)
     try:
         yield tmp
         os.replace(tmp, path)
@@ -40,11 +40,3 @@ def atomic_path(path: str | os.PathLike):
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-
-
-def write_bytes_atomic(path: str, data: bytes) -> None:
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())

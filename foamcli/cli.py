@@ -6,15 +6,43 @@ Exit codes: 0 ok, 1 other failure, 2 bad command line or scene, 3 no OpenGL cont
 from __future__ import annotations
 
 import json
+import re
 import signal
 import sys
 
 import click
 
-from .errors import EXIT_FAILURE, FoamError, SceneError
+from .errors import EXIT_FAILURE, EXIT_INTERRUPTED, FoamError, SceneError
 from .progress import Progress, show_progress
 
-EXIT_INTERRUPTED = 130
+MIN_SIZE = 16              # pixels: the smallest frame side (render.width's minimum)
+
+
+class FrameSize(click.ParamType):
+    """``WxH`` -> (width, height), both at least MIN_SIZE."""
+    name = "WxH"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, tuple):
+            return value
+        m = re.fullmatch(r"\s*(\d+)\s*x\s*(\d+)\s*", str(value))
+        if not m or min(int(m.group(1)), int(m.group(2))) < MIN_SIZE:
+            self.fail(f"must be WxH with both >= {MIN_SIZE} (got {value!r})", param, ctx)
+        return int(m.group(1)), int(m.group(2))
+
+
+class FrameRange(click.ParamType):
+    """``A-B`` or ``A`` -> (first, last), inclusive."""
+    name = "A-B"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, tuple):
+            return value
+        m = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", str(value))
+        if not m:
+            self.fail(f"takes A-B or A (got {value!r})", param, ctx)
+        a = int(m.group(1))
+        return a, int(m.group(2)) if m.group(2) is not None else a
 
 
 def _raise_interrupt(signum, frame):
@@ -113,10 +141,10 @@ def simulate(scene, output, every):
               help="Preset: l 854x480@15, m 1280x720@30, h 1920x1080@60.")
 @click.option("--trajectory", type=click.Path(dir_okay=False),
               help="Draw this saved trajectory instead of simulating.")
-@click.option("--frames", "frame_range", metavar="A-B", help="Draw only frames A..B (inclusive).")
+@click.option("--frames", "frame_range", type=FrameRange(), help="Draw only frames A..B (inclusive).")
 @click.option("--skip-existing", is_flag=True, help="PNG sequences: keep frames already written.")
 @click.option("--crf", type=click.IntRange(0, 51), help="H.264 quality (default: render.crf).")
-@click.option("--size", metavar="WxH", help="Override render.width and render.height.")
+@click.option("--size", type=FrameSize(), help="Override render.width and render.height.")
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True, max=1000),
               help="Override render.fps.")
 @click.option("--wireframe/--no-wireframe", default=None, help="Override render.wireframe.")
@@ -124,11 +152,11 @@ def render(scene, output, fmt, quality, trajectory, frame_range, skip_existing, 
            wireframe):
     """Simulate and draw a scene (default: the built-in Bubble Show) to MP4, GIF or PNGs."""
     def body():
-        from .render.job import RenderJob
-        job = RenderJob.from_cli(scene, output, fmt=fmt, quality=quality, trajectory=trajectory,
-                                 frame_range=frame_range, skip_existing=skip_existing, crf=crf,
-                                 size=size, fps=fps, wireframe=wireframe)
-        job.run(progress=show_progress())
+        from .pipeline import plan_render, run_render
+        job = plan_render(scene, output, fmt=fmt, quality=quality, trajectory=trajectory,
+                          frames=frame_range, skip_existing=skip_existing, crf=crf, size=size,
+                          fps=fps, wireframe=wireframe)
+        run_render(job, progress=show_progress())
     _run(body)
 
 

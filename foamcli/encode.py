@@ -1,5 +1,9 @@
 """Frame sinks: MP4 (H.264 through imageio-ffmpeg's ffmpeg), GIF (Pillow), PNG sequences.
 
+Every sink has one contract: ``write(index, image)`` for each frame in order (``index``
+is the frame's number in the render, which names a PNG; a video takes its frames in the
+order given), then ``close()`` when all are written, or ``abort()`` on a failure.
+
 Every file is written under a temporary name in its own folder and renamed when whole;
 an error or interrupt removes the temporary file. MP4 frames stream into ffmpeg as they
 are drawn, so memory stays flat however long the animation. PNGs never touch ffmpeg.
@@ -13,7 +17,7 @@ import re
 
 import numpy as np
 
-from .atomic import atomic_path, temp_name
+from .atomic import atomic_path
 from .errors import EncoderError, FoamError, SceneError
 
 FORMATS = ("mp4", "gif", "png")
@@ -89,15 +93,15 @@ class Mp4Writer:
         try:
             self._gen.send(None)
         except Exception as exc:
-            self._abort()
+            self.abort()
             raise EncoderError(f"foamsim: ffmpeg could not start: {exc}") from None
         self.frames = 0
 
-    def write(self, frame: np.ndarray) -> None:
+    def write(self, index: int, image: np.ndarray) -> None:
         try:
-            self._gen.send(np.ascontiguousarray(frame))
+            self._gen.send(np.ascontiguousarray(image))
         except Exception as exc:
-            self._abort()
+            self.abort()
             raise EncoderError(f"foamsim: {self.path}: ffmpeg failed: {exc}") from None
         self.frames += 1
 
@@ -105,27 +109,25 @@ class Mp4Writer:
         try:
             self._gen.close()
         except Exception as exc:
-            self._abort()
+            self.abort()
             raise EncoderError(f"foamsim: {self.path}: ffmpeg failed: {exc}") from None
         if self.frames == 0:
-            self._abort()
+            self.abort()
             raise FoamError(f"foamsim: {self.path}: no frames to write")
         # ffmpeg's exit status does not come back through the pipe: read the file back, so a
         # truncated video (full disk, killed encoder) is never renamed into place
         found = count_video_frames(self.tmp)
         if found != self.frames:
-            self._abort()
+            self.abort()
             raise EncoderError(f"foamsim: cannot write {self.path}: ffmpeg wrote {found} of "
                                f"{self.frames} frames (disk full?); nothing was left under that name")
         self._ctx.__exit__(None, None, None)
 
-    def _abort(self):
+    def abort(self) -> None:
         with contextlib.suppress(Exception):
             self._gen.close()
         with contextlib.suppress(Exception):
             self._ctx.__exit__(FoamError, FoamError("aborted"), None)
-
-    abort = _abort
 
 
 class GifWriter:
@@ -139,9 +141,9 @@ class GifWriter:
         if not os.path.isdir(folder):
             raise FoamError(f"foamsim: cannot write {path}: folder {folder} does not exist")
 
-    def write(self, frame: np.ndarray) -> None:
+    def write(self, index: int, image: np.ndarray) -> None:
         from PIL import Image
-        self._frames.append(Image.fromarray(frame).quantize(colors=255, method=Image.Quantize.MEDIANCUT,
+        self._frames.append(Image.fromarray(image).quantize(colors=255, method=Image.Quantize.MEDIANCUT,
                                                              dither=Image.Dither.FLOYDSTEINBERG))
 
     def close(self) -> None:
@@ -155,7 +157,7 @@ class GifWriter:
                 fh.flush()
                 os.fsync(fh.fileno())
 
-    def abort(self):
+    def abort(self) -> None:
         self._frames = []
 
 
@@ -166,27 +168,20 @@ class PngSequenceWriter:
         self.pattern = pattern
         folder = os.path.dirname(os.path.abspath(pattern))
         os.makedirs(folder, exist_ok=True)
-        self.frame = 0
 
-    def path(self, frame: int) -> str:
-        return frame_path(self.pattern, frame)
-
-    def exists(self, frame: int) -> bool:
-        return os.path.exists(self.path(frame))
-
-    def write_frame(self, frame_index: int, image: np.ndarray) -> None:
+    def write(self, index: int, image: np.ndarray) -> None:
         from PIL import Image
-        with atomic_path(self.path(frame_index)) as tmp:
+        with atomic_path(frame_path(self.pattern, index)) as tmp:
             with open(tmp, "wb") as fh:
                 Image.fromarray(image).save(fh, format="PNG", compress_level=6)
                 fh.flush()
                 os.fsync(fh.fileno())
 
-    def close(self):
-        pass
+    def close(self) -> None:
+        pass             # every frame was renamed into place when it was whole
 
-    def abort(self):
-        pass
+    def abort(self) -> None:
+        pass             # the frames written are whole; the one being written was removed
 
 
 def open_writer(fmt: str, path: str, width: int, height: int, fps: float, crf: int):
@@ -209,23 +204,14 @@ def encode_sequence(pattern: str, output: str, fps: float = 30.0, crf: int = 20)
     check_size(fmt, width, height, lambda key, msg: SceneError(msg, files[0]))
     writer = open_writer(fmt, output, width, height, fps, crf)
     try:
-        for f in files:
+        for k, f in enumerate(files):
             with Image.open(f) as im:
                 if im.size != (width, height):
                     raise SceneError(f"frame is {im.size[0]}x{im.size[1]}, the first was "
                                      f"{width}x{height}", f)
-                writer.write(np.asarray(im.convert("RGB")))
+                writer.write(k, np.asarray(im.convert("RGB")))
         writer.close()
     except BaseException:
         writer.abort()
         raise
     return len(files)
-
-
-def leftover_temporaries(folder: str) -> list[str]:
-    """Temporary files (``.NAME.part-PID.ext``) in a folder, e.g. after ``kill -9``."""
-    return sorted(glob.glob(os.path.join(folder, ".*.part-*")))
-
-
-__all__ = ["format_of", "frame_path", "open_writer", "encode_sequence", "check_size",
-           "temp_name", "leftover_temporaries"]

@@ -1,11 +1,11 @@
-"""Errors a user can meet, each with its exit code (interfaces.md, README "When something goes wrong")."""
+"""Errors a user can meet, each with its exit code (README, "When something goes wrong")."""
 from __future__ import annotations
 
-EXIT_OK = 0
 EXIT_FAILURE = 1        # any other failure (I/O, encoder, ...)
 EXIT_USAGE = 2          # bad command line or bad scene
 EXIT_NO_GL = 3          # no OpenGL context could be made
 EXIT_NUMERICAL = 4      # the simulation diverged (NaN/Inf, CG did not converge)
+EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM (128 + SIGINT)
 
 
 class FoamError(Exception):

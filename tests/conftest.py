@@ -14,12 +14,6 @@ from foamcli import load_scene_text
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def pytest_addoption(parser):
-    parser.addoption("--runslow", action="store_true", help="also run the long checks")
-    parser.addoption("--fuzz-cases", type=int, default=1000, help="hypothesis cases for scene fuzzing")
-    parser.addoption("--kill-cases", type=int, default=3, help="random kill moments per signal")
-
-
 def scene(text: str, path: str = "test.yaml"):
     """A validated Scene from YAML text (dedented)."""
     return load_scene_text(textwrap.dedent(text), path)

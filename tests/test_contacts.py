@@ -256,7 +256,7 @@ def test_grown_foam_comes_to_rest():
         simulation: {gravity: false, stiffness: 50, damping: {viscous: 0.5, laplacian: 0.5}}
         foam: [{count: 300, radius: [0.04, 0.06], seed: 5}]
     """))
-    from foamcli.sim.integrators import FoamSolver
+    from foamcli.sim.solver import FoamSolver
     from foamcli.sim.model import initial_state
     state, solver = initial_state(model), FoamSolver(model)
     sets, moves = [], []

@@ -175,10 +175,12 @@ def test_no_egl_gives_exit_3_with_a_hint(small_scene, tmp_path):
 def test_simulate_does_not_import_moderngl(small_scene, tmp_path):
     code = ("import sys; from foamcli.cli import main; sys.argv = ['foamsim', 'simulate', "
             f"{str(small_scene)!r}, '-o', {str(tmp_path / 't.npz')!r}]\n"
-            "try:\n    main()\nexcept SystemExit:\n    pass\n"
+            "try:\n    main()\nexcept SystemExit as exc:\n"
+            "    assert exc.code in (0, None), f'simulate exited {exc.code}'\n"
             "assert 'moderngl' not in sys.modules and 'imageio_ffmpeg' not in sys.modules\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
+    assert (tmp_path / "t.npz").exists()
 
 
 def test_missing_output_folder_and_unwritable_place(small_scene, tmp_path):
@@ -225,9 +227,18 @@ def _wait_until(ready, proc, timeout=60.0):
         time.sleep(0.02)
 
 
-def _render(args, cwd):
+def _default_sigint():
+    # a shell starts background jobs (make test &, nohup, some CI runners) with SIGINT
+    # ignored, and children inherit that; foamsim rightly keeps an inherited SIG_IGN, so
+    # the renders these tests interrupt start with the default action, however the suite
+    # itself was started
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _render(args, cwd, preexec_fn=_default_sigint):
     return subprocess.Popen([sys.executable, "-m", "foamcli", "render", *map(str, args)], cwd=cwd,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=preexec_fn)
 
 
 @pytest.fixture(scope="module")
@@ -239,7 +250,7 @@ def reference_frames(tmp_path_factory):
     return d, {f: (d / f).read_bytes() for f in os.listdir(d) if f.endswith(".png")}
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=lambda s: s.name)
 def test_interrupted_png_render_resumes_byte_identical(reference_frames, tmp_path, sig):
     _, want = reference_frames
     assert len(want) == LONG_FRAMES
@@ -270,7 +281,7 @@ def test_interrupted_png_render_resumes_byte_identical(reference_frames, tmp_pat
         assert got == want
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=lambda s: s.name)
 def test_interrupted_mp4_render_leaves_no_final_file(tmp_path, sig):
     scene = tmp_path / "long.yaml"
     scene.write_text(LONG)
@@ -287,6 +298,34 @@ def test_interrupted_mp4_render_leaves_no_final_file(tmp_path, sig):
         assert not [f for f in os.listdir(tmp_path) if ".part-" in f]
     else:
         assert proc.returncode == -signal.SIGKILL
+
+
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def test_a_render_started_with_sigint_ignored_keeps_ignoring_it(tmp_path):
+    """As nohup expects: an inherited SIG_IGN is kept, the render finishes and is whole."""
+    scene = tmp_path / "long.yaml"
+    scene.write_text(LONG.replace("steps: 1200", "steps: 300"))
+    proc = _render([scene, "-o", tmp_path / "f_###.png"], tmp_path, preexec_fn=_ignore_sigint)
+    _wait_until(lambda: len(os.listdir(tmp_path)) >= 5, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert len([f for f in os.listdir(tmp_path) if f.endswith(".png") and ".part-" not in f]) == 151
+
+
+def test_the_interruption_tests_pass_when_the_suite_runs_with_sigint_ignored(tmp_path):
+    """The suite started in the background (SIGINT ignored, inherited by every child):
+    the interruption tests still see their renders stop."""
+    res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                          os.path.join(ROOT, "tests", "test_failures.py"),
+                          "-k", "interrupted_mp4_render_leaves_no_final_file and SIGINT"],
+                         cwd=tmp_path, capture_output=True, text=True, preexec_fn=_ignore_sigint,
+                         timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "1 passed" in res.stdout, res.stdout
 
 
 # --- numerical faults -----------------------------------------------------------------------

@@ -59,7 +59,7 @@ def test_outer_bubbles_enter_one_by_one_and_the_centre_last():
 def test_released_frame_lets_go():
     m = build_model(scene("formations: [{kind: cube, frame: {stiffness: 500, release: 1.5}}]"))
     assert np.all(m.anchor_k == 500) and np.all(m.anchor_release == 1.5)
-    from foamcli.sim.integrators import FoamSolver
+    from foamcli.sim.solver import FoamSolver
     solver = FoamSolver(m)
     alive = np.ones(m.n, bool)
     assert len(solver.active_anchors(alive, 1.0)[0]) == 6

@@ -5,9 +5,9 @@ import scipy.sparse.linalg as spla
 
 from foamcli import build_model, simulate
 from foamcli.sim.forces import Springs, damping_forces, degrees, rest_length
-from foamcli.sim.integrators import FoamSolver
+from foamcli.sim.solver import FoamSolver
 from foamcli.sim.model import initial_state
-from foamcli.sim.system import solve
+from foamcli.sim.linear import ConjugateGradients
 from conftest import scene
 
 
@@ -136,7 +136,7 @@ def test_exact_jacobian_can_lose_definiteness_when_compressed():
 def test_cg_step_equals_dense_direct_solve():
     p, v, radii = random_cluster(10, 5)
     A, b, diag, _ = system_of(p, v, radii, clamped=True)
-    x_cg, info = solve(A, b, np.zeros_like(b), "cg", 1e-12, 2000, "jacobi", diag)
+    x_cg, info = ConjugateGradients(1e-12, 2000, "jacobi").solve(A, b, np.zeros_like(b), diag)
     x_dense = np.linalg.solve(A.toarray(), b)
     assert info.converged
     assert np.max(np.abs(x_cg - x_dense)) <= 1e-8 * np.max(np.abs(x_dense))
@@ -146,7 +146,7 @@ def test_cg_step_equals_dense_direct_solve():
 def test_preconditioners_agree(precond):
     p, v, radii = random_cluster(10, 6)
     A, b, diag, _ = system_of(p, v, radii, clamped=True)
-    x, info = solve(A, b, np.zeros_like(b), "cg", 1e-12, 2000, precond, diag)
+    x, info = ConjugateGradients(1e-12, 2000, precond).solve(A, b, np.zeros_like(b), diag)
     assert info.converged and info.iterations > 0
     np.testing.assert_allclose(x, spla.spsolve(A.tocsc(), b), rtol=0, atol=1e-9)
 
@@ -231,9 +231,9 @@ def test_coincident_centres_are_pushed_apart_without_nan():
 
 
 def test_threaded_products_equal_the_matrix():
-    """Large systems run CG's products in bands of rows on several threads (system.row_split)."""
+    """Large systems run CG's products in bands of rows on several threads (linear.row_split)."""
     import scipy.sparse.linalg as spla
-    from foamcli.sim.system import row_split
+    from foamcli.sim.linear import row_split
     model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
     solver = FoamSolver(model)
     A, b, diag = solver.build_system(initial_state(model))
@@ -261,7 +261,7 @@ def test_work_split_over_threads_builds_the_same_system(monkeypatch):
         split(fn, m)
     monkeypatch.setattr(parallel, "PARALLEL_MIN_ITEMS", 1)
     monkeypatch.setattr(parallel, "threads", lambda: 3)          # uneven parts, any machine
-    for module in ("forces", "system", "integrators"):
+    for module in ("forces", "system", "solver"):
         monkeypatch.setattr(f"foamcli.sim.{module}.in_parts", counted)
     A2, b2, d2 = FoamSolver(model).build_system(state)
     assert len(calls) >= 4 and min(calls) > 3                     # really split, in 3 parts
@@ -274,7 +274,7 @@ def test_work_split_over_threads_builds_the_same_system(monkeypatch):
 def test_cg_start_from_past_solutions():
     """PastSolutions: the start is never further from the answer (in A's norm) than the
     base, and a change that lies in the span of the past ones is found at once."""
-    from foamcli.sim.system import PastSolutions
+    from foamcli.sim.linear import PastSolutions
     model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
     A, b, diag = FoamSolver(model).build_system(initial_state(model))
     answer = spla.spsolve(A.tocsc(), b)
@@ -295,23 +295,23 @@ def test_cg_start_from_past_solutions():
     past.record(answer - base)
     x0, _ = past.start(lambda v: A @ v, b, base)
     assert a_norm(x0 - answer) < 1e-8 * a_norm(base - answer)
-    x, info = solve(A, b, base, "cg", 1e-6, 500, "jacobi", diag, past)
+    x, info = ConjugateGradients(1e-6, 500, "jacobi").solve(A, b, base, diag, past)
     assert info.converged and info.iterations <= 1
 
 
 def test_banded_cg_takes_the_steps_of_plain_cg(monkeypatch):
     """From BANDED_CG_MIN_BUBBLES on, CG with the Jacobi preconditioner runs its vector
-    updates and dot products in bands on several threads (system.banded_jacobi_cg): the
+    updates and dot products in bands on several threads (linear._BandedVectors): the
     same iterations to the same answer, only the sums' order differs."""
-    from foamcli.sim import system
+    from foamcli.sim import linear
     model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
     A, b, diag = FoamSolver(model).build_system(initial_state(model))
     x0 = np.zeros_like(b)
-    plain, info = solve(A, b, x0, "cg", 1e-10, 500, "jacobi", diag)
-    monkeypatch.setattr(system, "THREADED_MIN_BUBBLES", 1)
-    monkeypatch.setattr(system, "BANDED_CG_MIN_BUBBLES", 1)
-    monkeypatch.setattr(system, "_threads", lambda: 3)
-    banded, binfo = solve(A, b, x0, "cg", 1e-10, 500, "jacobi", diag)
+    plain, info = ConjugateGradients(1e-10, 500, "jacobi").solve(A, b, x0, diag)
+    monkeypatch.setattr(linear, "THREADED_MIN_BUBBLES", 1)
+    monkeypatch.setattr(linear, "BANDED_CG_MIN_BUBBLES", 1)
+    monkeypatch.setattr(linear, "_threads", lambda: 3)
+    banded, binfo = ConjugateGradients(1e-10, 500, "jacobi").solve(A, b, x0, diag)
     assert info.converged and binfo.converged and info.iterations > 20
     assert abs(binfo.iterations - info.iterations) <= 1
     np.testing.assert_allclose(banded, plain, rtol=0, atol=1e-9 * np.abs(plain).max())

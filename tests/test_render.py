@@ -261,3 +261,60 @@ def test_png_render_never_starts_ffmpeg(tmp_path):
     res = foamsim("render", sc, "-o", tmp_path / "x.mp4", env=env)
     assert res.returncode == 1 and "ffmpeg" in res.stderr and "Traceback" not in res.stderr
     assert not os.path.exists(tmp_path / "x.mp4")
+
+
+FEATURE_SETS = [(surfaces, smoke, env, walls, buffer, wire)
+                for surfaces in ("exact", "mesh") for smoke in (False, True) for env in (False, True)
+                for walls in (False, True) for buffer in ((False, True) if walls else (False,))
+                for wire in (False, True)]
+
+
+def test_every_feature_set_sets_exactly_the_uniforms_its_shaders_use(gl):
+    """The renderer sets a uniform only where the compiled variant uses it, and a uniform
+    it sets that the program lacks is an error (not skipped): every variant draws, and
+    its id pass too."""
+    p = np.array([[0.0, 0.0, 0.0], [0.06, 0.01, 0.0], [0.02, 0.06, 0.01]])
+    radii = np.array([0.05, 0.04, 0.045])
+    alive, smoky = np.ones(3, bool), np.array([False, True, False])
+    cam = {"position": [0.05, 0.1, 0.25], "target": [0.03, 0.02, 0], "up": [0, 1, 0], "fov": 45, "orbit": 0}
+    shared = frame_walls(p, radii, smoky, *ContactFinder(radii).find(p, alive))
+    none = (np.zeros(4, int), np.zeros((0, 4), np.float32), np.zeros(0, np.float32))
+    env = resolve_environment("default")
+    for surfaces, smoke, with_env, walls, buffer, wire in FEATURE_SETS:
+        if buffer:
+            need_wall_buffers(gl, True)
+        r = Renderer(gl, 24, 16, samples=1, smoke=smoke, environment=env if with_env else None,
+                     walls=walls, wall_buffer=buffer, surfaces=surfaces, wireframe=wire)
+        w = shared if walls else none
+        image = r.draw(p, radii, smoky, alive, w, cam, 0.0, 0.2)
+        _, ids = r.id_buffer(p, radii, alive, w, cam, 0.0, 0.2)
+        assert gl.error == "GL_NO_ERROR"
+        assert image.std() > 0 and (ids >= 0).any()
+    with pytest.raises(RuntimeError, match="no uniform 'u_missing'"):
+        r._set(r.post, "u_missing", 1.0)
+
+
+def test_an_in_process_render_decides_each_frame_s_walls_once(gl, tmp_path, monkeypatch):
+    """The frames' walls are the simulator's springs at those states: one contact finder
+    for the whole render, and the same frames as a render that decides them apart."""
+    from foamcli import pipeline
+    from foamcli.sim import contacts
+    made = []
+    real = contacts.ContactFinder.__init__
+
+    def counted(self, *args, **kwargs):
+        made.append(self)
+        real(self, *args, **kwargs)
+    monkeypatch.setattr(contacts.ContactFinder, "__init__", counted)
+    sc = write_scene(tmp_path, """
+simulation: {steps: 30, gravity: false}
+foam: [{count: 80, radius: [0.03, 0.05], seed: 2}]
+camera: {position: [0.3, 0.2, 0.4], target: [0, 0, 0]}
+render: {width: 64, height: 48, fps: 50}
+""")
+    job = pipeline.plan_render(sc, str(tmp_path / "f_##.png"))
+    assert pipeline.run_render(job, ctx=gl) == list(range(16))
+    assert len(made) == 1
+    for frame in pipeline.frame_states(job, [0, 9, 15]):       # fresh decisions, apart
+        i, j = ContactFinder(frame.radii).find(frame.p, frame.alive)
+        assert set(zip(i.tolist(), j.tolist())) == set(zip(*(a.tolist() for a in frame.pairs)))

@@ -5,7 +5,7 @@ import pytest
 
 from foamcli import build_model
 from foamcli.sim.contacts import ContactFinder
-from foamcli.sim.integrators import FoamSolver
+from foamcli.sim.solver import FoamSolver
 from foamcli.sim.model import initial_state
 from foamcli.sim.springs import SpringSet
 from foamcli.walls.faces import face_weights

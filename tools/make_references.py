@@ -1,7 +1,11 @@
-"""Regenerate the golden images of tests/references/ (run: make references).
+"""Regenerate the references of tests/references/ (run: make references).
 
-Each reference is the first frame of tests/references/NAME.yaml, rendered by the real
-command line into tests/references/NAME.png. Look at the new images before committing.
+- golden images: the first frame of each tests/references/NAME.yaml, rendered by the
+  real command line into tests/references/NAME.png;
+- trajectories.npz: the records of the scenes in tests/trajectory_cases.py, which
+  tests/test_trajectories.py compares every run against.
+
+Look at the new images, and know why the trajectories changed, before committing.
 """
 import glob
 import os
@@ -10,10 +14,13 @@ import subprocess
 import sys
 import tempfile
 
+import numpy as np
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "tests"))
 
 
-def main():
+def images():
     for scene in sorted(glob.glob(os.path.join(ROOT, "tests", "references", "*.yaml"))):
         name = os.path.splitext(scene)[0]
         with tempfile.TemporaryDirectory() as tmp:
@@ -23,5 +30,17 @@ def main():
         print(f"wrote {name}.png")
 
 
+def trajectories():
+    from trajectory_cases import CASES, run_case
+    out = {}
+    for name in CASES:
+        tr = run_case(name)
+        out[f"{name}/positions"], out[f"{name}/step"] = tr.positions, tr.step
+    path = os.path.join(ROOT, "tests", "references", "trajectories.npz")
+    np.savez_compressed(path, **out)
+    print(f"wrote {path}")
+
+
 if __name__ == "__main__":
-    main()
+    images()
+    trajectories()

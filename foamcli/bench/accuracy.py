@@ -19,7 +19,7 @@ from scipy.integrate import solve_ivp
 from ..scene.loader import load_scene_text
 from ..sim.contacts import ContactFinder
 from ..sim.forces import Springs, anchor_forces, damping_forces, degrees, laplacian_weights
-from ..sim.integrators import FoamSolver
+from ..sim.solver import FoamSolver
 from ..sim.model import build_model, initial_state
 
 SCENES = {

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SimulationError
-from ..sim.integrators import FoamSolver
+from ..sim.solver import FoamSolver
 from ..sim.model import Model, default_mass, initial_state, params_from_scene
 from ..scene.schema import defaults
 

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from ..scene.loader import load_scene_text
-from ..sim.integrators import FoamSolver
+from ..sim.solver import FoamSolver
 from ..sim.model import State, build_model, initial_state
 from .thesis_method import thesis_step
 

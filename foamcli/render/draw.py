@@ -115,8 +115,9 @@ class Renderer:
             self._meshes[key] = self.ctx.vertex_array(program, [(vbo, "3f", "in_unit")], ibo)
         return self._meshes[key]
 
-    def _bind_walls(self, prog, planes: np.ndarray, flags: np.ndarray):
-        """The frame's walls where the shaders read them (walls.glsl)."""
+    def _bind_walls(self, prog, planes: np.ndarray, flags: np.ndarray, id_pass: bool = False):
+        """The frame's walls where the shaders read them (walls.glsl); the id pass reads no
+        flags (it draws every wall)."""
         if "WALL_BUFFER" in self.features:
             data = (np.ascontiguousarray(planes, np.float32).tobytes() or bytes(16),
                     np.ascontiguousarray(flags, np.float32).tobytes() or bytes(4))
@@ -132,7 +133,8 @@ class Renderer:
         self._wall_store[0].use(1)
         self._wall_store[1].use(2)
         self._set(prog, "u_walls", 1)
-        self._set(prog, "u_wall_flags", 2)
+        if not id_pass:
+            self._set(prog, "u_wall_flags", 2)
         self._set(prog, "u_walls_width", WALL_TEXTURE_WIDTH)
 
     def _upload_wall_textures(self, planes: np.ndarray, flags: np.ndarray):
@@ -154,18 +156,29 @@ class Renderer:
         self._wall_store[1].write(flag_texels.tobytes())
 
     # -- frames ---------------------------------------------------------------------------
-    def _set(self, prog, name, value):
-        if name in prog:
-            prog[name].value = value
+    @staticmethod
+    def _set(prog, name, value):
+        """Set a uniform the program must have: a missing one means the shaders and the
+        renderer disagree, which must fail loudly (the calls below set only what the
+        program's #defines use)."""
+        if name not in prog:
+            raise RuntimeError(f"the shader program has no uniform {name!r}: shaders/ and "
+                               "render/draw.py disagree")
+        prog[name].value = value
 
-    def _bind_common(self, prog, eye, vp, walls):
+    def _bind_common(self, prog, eye, vp, walls, id_pass: bool = False):
+        """The uniforms of a bubble pass; a shading pass (not the wireframe's or the id
+        pass's) also lights and reflects."""
+        shading = not (self.wireframe or id_pass)
         self._set(prog, "u_viewproj", tuple(vp.T.ravel()))
-        self._set(prog, "u_eye", tuple(eye))
-        self._set(prog, "u_light_dir", LIGHT_DIR)
+        if shading or self.surfaces == "exact":          # the ray-cast cells need the eye
+            self._set(prog, "u_eye", tuple(eye))
+        if shading:
+            self._set(prog, "u_light_dir", LIGHT_DIR)
         if "WALLS" in self.features:
             offsets, planes, flags = walls
-            self._bind_walls(prog, planes, flags)
-        if self.env_texture is not None:
+            self._bind_walls(prog, planes, flags, id_pass)
+        if self.env_texture is not None and shading:
             self.env_texture.use(0)
             self._set(prog, "u_env", 0)
 
@@ -227,19 +240,14 @@ class Renderer:
     def _draw_meshes(self, prog, order, px, p, r, smoky, offsets):
         """The thesis's way: one flattened icosphere per bubble, back faces then front faces."""
         ctx, mgl = self.ctx, self.mgl
-        u_first = prog["u_wall_first"] if "u_wall_first" in prog else None
-        u_count = prog["u_wall_count"] if "u_wall_count" in prog else None
-        u_smoky = prog["u_smoky"] if "u_smoky" in prog else None
+        # the film's colour reads the flag only where smoke or the wireframe tell them apart
+        flag_smoke = "SMOKE" in self.features or self.wireframe
         for b, size in zip(order, px):
             # a wireframe shows the mesh itself: keep it coarse enough to read
             vao = self._mesh(prog, min(level_for(size), 3) if self.wireframe else level_for(size))
-            prog["u_center"].value = tuple(p[b])
-            prog["u_radius"].value = float(r[b])
-            if u_first is not None:
-                u_first.value = int(offsets[b])
-                u_count.value = int(offsets[b + 1] - offsets[b])
-            if u_smoky is not None:
-                u_smoky.value = bool(smoky[b])
+            self._bubble_uniforms(prog, b, p, r, offsets)
+            if flag_smoke:
+                self._set(prog, "u_smoky", bool(smoky[b]))
             if self.wireframe:
                 vao.render(mgl.TRIANGLES)
                 continue
@@ -248,6 +256,14 @@ class Renderer:
                 vao.render(mgl.TRIANGLES)
             ctx.cull_face = "back"                 # ... then front faces
             vao.render(mgl.TRIANGLES)
+
+    def _bubble_uniforms(self, prog, b, p, r, offsets):
+        """One bubble's uniforms on the mesh path."""
+        self._set(prog, "u_center", tuple(p[b]))
+        self._set(prog, "u_radius", float(r[b]))
+        if "WALLS" in self.features:
+            self._set(prog, "u_wall_first", int(offsets[b]))
+            self._set(prog, "u_wall_count", int(offsets[b + 1] - offsets[b]))
 
     def _cell_vao(self, prog):
         if self._cells is None or self._cells[0] is not prog:
@@ -258,6 +274,8 @@ class Renderer:
             vbo = self.ctx.buffer(corners.tobytes())
             ibo = self.ctx.buffer(faces.tobytes())
             inst = self.ctx.buffer(reserve=1024 * 9 * 4, dynamic=True)
+            # one instance layout for every variant; an attribute a variant does not read
+            # (the id outside the id pass, the wall range without walls) is skipped
             vao = self.ctx.vertex_array(prog, [(vbo, "2f", "in_corner"),
                                                (inst, "3f 1f 4f 1f/i", "in_center", "in_radius",
                                                 "in_info", "in_id")], ibo, skip_errors=True)
@@ -305,19 +323,15 @@ class Renderer:
         ctx.enable(mgl.DEPTH_TEST)
         ctx.disable(mgl.BLEND)
         ctx.disable(mgl.CULL_FACE)
-        self._bind_common(prog, eye, vp, walls)
+        self._bind_common(prog, eye, vp, walls, id_pass=True)
         offsets = walls[0]
         if self.surfaces == "exact":
             self._set(prog, "u_pixel_angle", 2.0 / vp[1, 1] / self.height)
             self._draw_cells(prog, np.flatnonzero(alive), p, r, np.zeros(len(r), bool), offsets,
                              up=camera["up"])
         for b in (np.flatnonzero(alive) if self.surfaces == "mesh" else []):
-            prog["u_center"].value = tuple(p[b])
-            prog["u_radius"].value = float(r[b])
-            prog["u_id"].value = int(b)
-            if "u_wall_first" in prog:
-                prog["u_wall_first"].value = int(offsets[b])
-                prog["u_wall_count"].value = int(offsets[b + 1] - offsets[b])
+            self._bubble_uniforms(prog, b, p, r, offsets)
+            self._set(prog, "u_id", int(b))
             self._mesh(prog, 4).render(mgl.TRIANGLES)
         ctx.disable(mgl.DEPTH_TEST)
         data = np.frombuffer(tex.read(), np.float32).reshape(self.height, self.width, 4)[::-1]

@@ -19,6 +19,7 @@ import yaml
 
 from .. import limits
 from ..errors import LimitError, SceneError
+from ..timeline import frame_count
 from .schema import REQUIRED, SCENE, Field
 
 _INT = re.compile(r"[-+]?[0-9]+$")
@@ -294,15 +295,10 @@ def check_frame_limits(scene: Scene, width: int, height: int, fps: float) -> Non
         raise _limit(scene, "render.width", f"{width}x{height} is {width * height:,} pixels; "
                                             f"{lim.hint()}")
     sim = scene.data["simulation"]
-    frames = frame_count(sim["steps"], sim["dt"], fps)
+    frames = frame_count(sim["steps"] * sim["dt"], fps)
     lim = limits.get("frames")
     if frames > lim.value:
         raise _limit(scene, "render.fps", f"the render would have {frames:,} frames; {lim.hint()}")
-
-
-def frame_count(steps: int, dt: float, fps: float) -> int:
-    """Frames at ``fps`` of simulated time over ``steps`` steps of ``dt`` (both ends included)."""
-    return int(math.floor(steps * dt * fps + 1e-9)) + 1
 
 
 def _limit(scene: Scene, key: str, message: str) -> LimitError:

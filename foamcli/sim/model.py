@@ -1,6 +1,6 @@
 """Static description of a foam (``Model``) apart from its time-varying ``State``.
 
-Bubble order (interfaces.md): explicit ``bubbles`` in file order, then each formation's
+Bubble order (README, "Scenes"): explicit ``bubbles`` in file order, then each formation's
 bubbles in spawn order, then each foam's.
 """
 from __future__ import annotations
@@ -17,6 +17,7 @@ AIR_DENSITY = 1.2          # kg/m³ at room temperature
 FILM_DENSITY = 1000.0      # kg/m³, soapy water
 FILM_THICKNESS = 1.0e-6    # m, a typical soap film (interference colours: 0.1-2 µm)
 FRAME_STIFFNESS_FACTOR = 100.0  # default wire-frame spring = 100 x k_s: holds slots to ~1%
+SPAWN_SLACK = 1e-9         # x dt: a bubble spawning this near a step's time is alive in it
 
 
 def default_mass(radius):
@@ -52,9 +53,8 @@ class Params:
 class Model:
     """What does not change during a run. Arrays are (n,) or (n, 3), SI units.
 
-    ``radii`` are the sphere radii used for contacts and drawing. They are kept equal to
-    each bubble's free radius for now; volume preservation (model.md §7) would derive
-    them from ``free_radii`` each step.
+    ``radii`` are the bubbles' free radii (their air, V = 4/3 π r³), which are also the
+    sphere radii used for contacts and drawing.
     """
     radii: np.ndarray
     masses: np.ndarray
@@ -74,9 +74,9 @@ class Model:
     def n(self) -> int:
         return len(self.radii)
 
-    @property
-    def free_radii(self) -> np.ndarray:
-        return self.radii
+    def alive_at(self, t: float) -> np.ndarray:
+        """Which bubbles have entered the scene at time t, s: (n,) bool (the one rule)."""
+        return self.spawn <= t + SPAWN_SLACK * self.params.dt
 
 
 @dataclass
@@ -162,5 +162,4 @@ def build_model(scene) -> Model:
 
 
 def initial_state(model: Model) -> State:
-    alive = model.spawn <= 0.0
-    return State(model.p0.copy(), model.v0.copy(), alive, 0.0, 0)
+    return State(model.p0.copy(), model.v0.copy(), model.alive_at(0.0), 0.0, 0)

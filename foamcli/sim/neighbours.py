@@ -7,12 +7,26 @@ cheap while a foam rests (overlapping).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial import cKDTree
 
 SKIN = 0.3                   # Verlet skin, in units of the largest radius
 RELIST_FRACTION = 0.1        # more bubbles than this share moving a third of it: a new list
 OVERLAP_MARGIN = 0.05        # x min radius: pairs this near touching are re-checked every step
+
+
+@dataclass
+class _OverlapPass:
+    """The last full pass over the candidates (NeighbourList.overlapping)."""
+    candidates: tuple            # the candidate arrays it was made for
+    p: np.ndarray                # positions it was made at
+    keep: np.ndarray             # (c,) bool: overlapping now
+    near: np.ndarray             # candidates within the margin of touching, nearest first
+    slack: np.ndarray            # their |gap| then
+    touch2: np.ndarray           # their (r_i + r_j)²
+    pairs: tuple                 # the overlapping pairs (i, j)
 
 
 class NeighbourList:
@@ -90,27 +104,25 @@ class NeighbourList:
         i, j = self.candidates(p, alive)
         margin = OVERLAP_MARGIN * float(self.r.min()) if len(self.r) else 0.0
         ov = self._overlap
-        moved2 = (np.max(np.sum((p - ov["p"]) ** 2, axis=1), initial=0.0)
-                  if ov is not None and ov["list"] is self._cand else np.inf)
+        moved2 = (np.max(np.sum((p - ov.p) ** 2, axis=1), initial=0.0)
+                  if ov is not None and ov.candidates is self._cand else np.inf)
         if moved2 > (0.5 * margin) ** 2:
             touch = self.r[i] + self.r[j]
             gap = np.sqrt(_squared_distances(p, i, j)) - touch
             keep = gap < 0.0
             near = np.flatnonzero(np.abs(gap) < margin)
             near = near[np.argsort(np.abs(gap[near]))]           # nearest to touching first
-            self._overlap = ov = {"list": self._cand, "p": p.copy(), "keep": keep,
-                                  "near": near, "slack": np.abs(gap[near]),
-                                  "touch2": touch[near] ** 2, "pairs": (i[keep], j[keep])}
-            return ov["pairs"]
+            self._overlap = _OverlapPass(self._cand, p.copy(), keep, near, np.abs(gap[near]),
+                                         touch[near] ** 2, (i[keep], j[keep]))
+            return self._overlap.pairs
         # a gap changes by at most the two ends' moves
-        k = int(np.searchsorted(ov["slack"], 2.0 * np.sqrt(moved2), side="right"))
-        near = ov["near"][:k]
-        now = np.sum((p[j[near]] - p[i[near]]) ** 2, axis=1) < ov["touch2"][:k]
-        if not np.array_equal(now, ov["keep"][near]):
-            ov["keep"][near] = now
-            ov["pairs"] = (i[ov["keep"]], j[ov["keep"]])
-        return ov["pairs"]
-
+        k = int(np.searchsorted(ov.slack, 2.0 * np.sqrt(moved2), side="right"))
+        near = ov.near[:k]
+        now = np.sum((p[j[near]] - p[i[near]]) ** 2, axis=1) < ov.touch2[:k]
+        if not np.array_equal(now, ov.keep[near]):
+            ov.keep[near] = now
+            ov.pairs = (i[ov.keep], j[ov.keep])
+        return ov.pairs
 
 def _squared_distances(p, i, j):
     """|p_j - p_i|², (m,), one coordinate at a time (no (m, 3) temporaries: 2-3x faster for

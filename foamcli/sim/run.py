@@ -6,7 +6,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from ..errors import SimulationError
-from .integrators import FoamSolver
+from .solver import FoamSolver
 from .model import Model, State, build_model, initial_state
 from .trajectory import Trajectory
 

@@ -1,0 +1,221 @@
+"""One render, from here: scene → simulation → walls → drawing → encoding.
+
+``plan_render`` checks everything a render needs before any work starts (the scene, the
+output name and format, the size the codec can take, the frame range, the limits) and
+returns a RenderJob; ``run_render`` simulates the scene (or reads a trajectory), takes
+each frame's state by the one time-to-frame rule (timeline.py), decides its walls,
+draws it and hands the image to the frame sink.
+
+In a render that simulates, a frame's walls are the simulator's own springs at that
+state, decided once: the step that follows reuses them. Drawn from a trajectory file,
+each frame's walls are decided for its positions by a contact finder of their own.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from . import limits
+from .encode import check_size, format_of, frame_path, open_writer
+from .errors import LimitError, SceneError
+from .progress import Progress
+from .resources import default_scene_path
+from .scene.loader import Scene, bubble_count, check_frame_limits, load_scene
+from .timeline import frame_count, frame_time, nearest_records, step_times
+
+QUALITY = {"l": (854, 480, 15.0), "m": (1280, 720, 30.0), "h": (1920, 1080, 60.0)}   # manim's presets
+
+
+@dataclass
+class RenderJob:
+    """A checked render: what to draw, how large, into what."""
+    scene: Scene
+    output: str
+    fmt: str                     # mp4 | gif | png
+    width: int
+    height: int
+    fps: float
+    crf: int
+    frames: list                 # frame indices to draw, in order
+    trajectory: object = None    # a Trajectory, or None to simulate
+    skip_existing: bool = False
+
+
+@dataclass
+class FrameState:
+    """What one frame shows: plain arrays, SI units."""
+    index: int
+    t: float                     # the frame's time, s
+    p: np.ndarray                # (n, 3) centres, m
+    radii: np.ndarray            # (n,) sphere radii, m
+    smoky: np.ndarray            # (n,) bool
+    alive: np.ndarray            # (n,) bool
+    pairs: tuple                 # (i, j): the bubbles that share a wall
+    extent: float                # scene_extent at the start: fixes near and far planes
+
+
+def plan_render(scene_path, output: str, *, fmt: str | None = None, quality: str | None = None,
+                trajectory: str | None = None, frames: tuple | None = None,
+                skip_existing: bool = False, crf: int | None = None, size: tuple | None = None,
+                fps: float | None = None, wireframe: bool | None = None) -> RenderJob:
+    """A RenderJob for these settings (``frames``: (first, last) inclusive, ``size``:
+    (width, height)), or a SceneError / LimitError saying what is wrong (exit 2)."""
+    scene = load_scene(scene_path or default_scene_path(), render_limits=False)
+    ren = scene.data["render"]
+    if wireframe is not None:
+        ren["wireframe"] = wireframe
+    fmt = format_of(output, fmt)
+    width, height, rate = ren["width"], ren["height"], ren["fps"]
+    if quality:
+        width, height, rate = QUALITY[quality]
+    if size:
+        width, height = size
+    rate = float(fps) if fps else rate
+    check_size(fmt, width, height, scene.error)
+    check_frame_limits(scene, width, height, rate)
+    traj = None
+    if trajectory:
+        from .sim.trajectory import Trajectory
+        traj = Trajectory.load(trajectory)
+        n = bubble_count(scene.data)
+        if traj.radii.shape[0] != n:
+            raise SceneError(f"the trajectory has {traj.radii.shape[0]} bubbles, the scene {n}",
+                             trajectory)
+        total = frame_count(traj.t[-1], rate)
+    else:
+        sim = scene.data["simulation"]
+        total = frame_count(sim["steps"] * sim["dt"], rate)
+    todo = _frame_range(frames, total)
+    if skip_existing and fmt != "png":
+        raise SceneError("--skip-existing is for PNG sequences", "--skip-existing")
+    if fmt == "gif":
+        lim = limits.get("gif_bytes")
+        if len(todo) * width * height > lim.value:
+            raise LimitError(f"a GIF of {len(todo)} frames at {width}x{height} holds "
+                             f"{len(todo) * width * height:,} bytes in memory; {lim.hint()}"
+                             " (or render .mp4)", output)
+    return RenderJob(scene, output, fmt, width, height, rate, ren["crf"] if crf is None else crf,
+                     todo, traj, skip_existing)
+
+
+def _frame_range(frames: tuple | None, total: int) -> list[int]:
+    if frames is None:
+        return list(range(total))
+    a, b = frames
+    text = f"{a}-{b}" if a != b else f"{a}"
+    if a > b:
+        raise SceneError(f"--frames {text}: the first frame comes after the last", "--frames")
+    if b >= total:
+        raise SceneError(f"--frames {text}: the render has frames 0-{total - 1}", "--frames")
+    return list(range(a, b + 1))
+
+
+def scene_extent(p: np.ndarray, radii: np.ndarray, target) -> float:
+    """How far the bubbles reach from the camera's target, m. Taken at the scene's start,
+    it fixes the camera's near and far planes for every frame, so that a frame comes out
+    the same whichever range draws it (``--frames``, ``--skip-existing``: a farm's jobs)."""
+    if not len(p):
+        return 1.0
+    return float(np.max(np.linalg.norm(p - np.asarray(target), axis=1) + radii))
+
+
+# -- scene → simulation → walls ---------------------------------------------------------------
+
+def frame_states(job: RenderJob, frames: list[int]) -> Iterator[FrameState]:
+    """Each frame's FrameState, in order: simulated, or read from the job's trajectory."""
+    if job.trajectory is not None:
+        yield from _trajectory_frames(job.trajectory, frames, job.fps,
+                                      job.scene.data["camera"]["target"])
+    else:
+        yield from _simulated_frames(job.scene, frames, job.fps)
+
+
+def _simulated_frames(scene: Scene, frames: list[int], fps: float):
+    from .sim.model import build_model
+    from .sim.run import iter_states
+    from .sim.solver import FoamSolver
+    model = build_model(scene)
+    solver = FoamSolver(model)
+    extent = scene_extent(model.p0, model.radii, scene.data["camera"]["target"])
+    steps = nearest_records(step_times(model.params.steps, model.params.dt), frames, fps)
+    k = 0
+    for state in iter_states(model, solver):
+        while k < len(frames) and steps[k] == state.step:
+            # the springs at this state: the step from it reuses the decision
+            i, j, _ = solver.finder.springs(state.p, state.alive)
+            yield FrameState(frames[k], frame_time(frames[k], fps), state.p, model.radii,
+                             model.smoky, state.alive, (i, j), extent)
+            k += 1
+        if k == len(frames):
+            return
+
+
+def _trajectory_frames(tr, frames: list[int], fps: float, target):
+    from .sim.contacts import ContactFinder
+    finder = ContactFinder(tr.radii)
+    extent = scene_extent(tr.positions[0], tr.radii, target)
+    for f, k in zip(frames, nearest_records(tr.t, frames, fps)):
+        yield FrameState(f, frame_time(f, fps), tr.positions[k], tr.radii, tr.smoky, tr.alive[k],
+                         finder.find(tr.positions[k], tr.alive[k]), extent)
+
+
+# -- walls → drawing → encoding ----------------------------------------------------------------
+
+def run_render(job: RenderJob, progress: bool = False, ctx=None) -> list[int]:
+    """Draw and write the job's frames; returns the frame indices drawn."""
+    todo = list(job.frames)
+    if job.fmt == "png" and job.skip_existing:
+        todo = [f for f in todo if not os.path.exists(frame_path(job.output, f))]
+    if not todo:
+        return []
+    from .render.context import describe, make_context
+    ctx = ctx or make_context()
+    info = describe(ctx)
+    limit = min(info["max_renderbuffer_size"] or 16384, info["max_texture_size"] or 16384)
+    if max(job.width, job.height) > limit:
+        raise LimitError(f"{job.width}x{job.height} is larger than this GL's maximum "
+                         f"framebuffer size {limit}", job.scene.path, key="render.width")
+    drawn: list[int] = []
+    writer = None
+    try:
+        # the encoder starts only when there is a frame for it (no ffmpeg for PNGs at all)
+        writer = open_writer(job.fmt, job.output, job.width, job.height, job.fps, job.crf)
+        draw = None
+        bar = Progress(f"rendering {os.path.basename(job.output)}", len(todo), enabled=progress)
+        for frame in frame_states(job, todo):
+            if draw is None:
+                draw = _Drawing(job, ctx, frame)
+            writer.write(frame.index, draw(frame))
+            drawn.append(frame.index)
+            bar(len(drawn))
+        bar.close()
+        writer.close()
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+    return drawn
+
+
+class _Drawing:
+    """The renderer of one job, made at its first frame (so that a scene pays only for the
+    shader features it uses), and each frame's walls packed for it."""
+
+    def __init__(self, job: RenderJob, ctx, first: FrameState):
+        from .render.draw import Renderer
+        from .render.environment import resolve_environment
+        ren = job.scene.data["render"]
+        self.camera = job.scene.data["camera"]
+        self.renderer = Renderer(ctx, job.width, job.height, samples=ren["samples"],
+                                 environment=resolve_environment(ren["environment"], job.scene.path),
+                                 smoke=bool(first.smoky.any()), walls=len(first.radii) > 1,
+                                 wireframe=ren["wireframe"], surfaces=ren["surfaces"])
+
+    def __call__(self, frame: FrameState) -> np.ndarray:
+        from .walls.frame import frame_walls
+        walls = frame_walls(frame.p, frame.radii, frame.smoky, *frame.pairs)
+        return self.renderer.draw(frame.p, frame.radii, frame.smoky, frame.alive, walls,
+                                  self.camera, frame.t, frame.extent)

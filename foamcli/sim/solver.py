@@ -1,0 +1,198 @@
+"""The foam's time step: contacts, forces and the implicit system, advanced by one of
+the integrators (integrators.py), chosen once.
+
+Linearised backward Euler (Baraff & Witkin 1998; model.md §4), solved for v⁺:
+
+    (M - h ∂f/∂v - h² ∂f/∂p) v⁺ = M v + h (f_spring + f_grav + f_frame)     (5.13, corrected)
+    p⁺ = p + h v⁺                                                             (5.17)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SimulationError
+from ..parallel import in_parts
+from .contacts import ContactFinder
+from .forces import Springs, anchor_forces, damping_forces, degrees, laplacian_weights, rest_length
+from .integrators import integrator
+from .linear import PastSolutions, linear_solver
+from .model import Model, State
+from .system import BlockAssembler
+
+RUNAWAY = 100.0     # a bubble that moves this many radii in one step has diverged
+JACOBIANS = ("clamped", "exact")
+
+
+@dataclass
+class StepReport:
+    contacts: int
+    cg_iterations: int
+    residual: float
+
+
+@dataclass
+class PairTerms:
+    """What depends on the spring pairs alone, (m,) or (n,), kept while the finder hands
+    back the same pair arrays (it does while the springs are the same)."""
+    i: np.ndarray
+    j: np.ndarray
+    deg: np.ndarray              # |O_i|, (n,)
+    lap: np.ndarray              # the normalised Laplacian's weights 1/sqrt(|O_i||O_j|) (5.8)
+    lap_sum: np.ndarray          # their sums per bubble, (n,)
+    rest: np.ndarray             # Plateau rest lengths L_ij (5.2)
+
+
+class FoamSolver:
+    """Advances a State by one step of the model; keeps counters of its work.
+
+    Counters: ``steps``, ``cg_iterations`` (total), ``matrix_builds``, and the
+    contact finder's ``visibility_evaluations``.
+    """
+
+    def __init__(self, model: Model):
+        self.model = model
+        prm = model.params
+        if prm.jacobian not in JACOBIANS:
+            raise ValueError(f"unknown jacobian {prm.jacobian!r}")
+        self.method = integrator(prm.integrator)     # the strategy, chosen once
+        self.clamped = prm.jacobian == "clamped"
+        self.linear = linear_solver(prm)
+        self.finder = ContactFinder(model.radii, prm.contacts)
+        self.assembler = BlockAssembler()
+        self.past = PastSolutions()   # CG's starting guesses
+        self.steps = 0
+        self.cg_iterations = 0
+        self.matrix_builds = 0
+        self.last = StepReport(0, 0, 0.0)
+        self.pairs = (np.zeros(0, int), np.zeros(0, int))
+        self._scratch = None          # (m, 3, 3) spring blocks, see _blocks
+        self._terms: PairTerms | None = None
+
+    def _blocks(self, m: int) -> np.ndarray:
+        """A (m, 3, 3) scratch array, reused while the spring count stays: a fresh one
+        each step costs its page faults again."""
+        if self._scratch is None or len(self._scratch) != m:
+            self._scratch = np.empty((m, 3, 3))
+        return self._scratch
+
+    def _pair_terms(self, i: np.ndarray, j: np.ndarray) -> PairTerms:
+        cached = self._terms
+        if cached is not None and cached.i is i and cached.j is j:
+            return cached
+        n = self.model.n
+        deg = degrees(i, j, n)
+        lap = laplacian_weights(i, j, deg) if len(i) else np.zeros(0)
+        lap_sum = np.bincount(i, weights=lap, minlength=n) + np.bincount(j, weights=lap, minlength=n)
+        self._terms = PairTerms(i, j, deg, lap, lap_sum,
+                                rest_length(self.model.radii[i], self.model.radii[j]))
+        return self._terms
+
+    # -- forces ----------------------------------------------------------------------
+    def active_anchors(self, alive: np.ndarray, t: float):
+        m = self.model
+        on = alive[m.anchor_index] & (t < m.anchor_release)
+        return m.anchor_index[on], m.anchor_point[on], m.anchor_k[on]
+
+    def energy(self, state: State) -> float:
+        """Kinetic + spring + gravity + frame energy, J, of the alive bubbles."""
+        m, prm = self.model, self.model.params
+        alive = state.alive
+        i, j, w = self.finder.springs(state.p, alive)
+        e = 0.5 * float(np.sum(m.masses[alive] * np.sum(state.v[alive] ** 2, axis=1)))
+        e += Springs(state.p, m.radii, i, j, w).energy(prm.stiffness)
+        e -= float(np.sum(m.masses[alive] * (state.p[alive] @ prm.gravity)))
+        idx, pt, k = self.active_anchors(alive, state.t)
+        e += 0.5 * float(np.sum(k * np.sum((state.p[idx] - pt) ** 2, axis=1)))
+        return e
+
+    def forces(self, state: State, alive: np.ndarray):
+        """Contacts and the non-damping forces at ``state``: ((i, j), springs, f (n, 3))."""
+        m, prm = self.model, self.model.params
+        n = m.n
+        i, j, w = self.finder.springs(state.p, alive)
+        self.pairs = (i, j)
+        springs = Springs(state.p, m.radii, i, j, w, rest=self._pair_terms(i, j).rest)
+        a_idx, a_pt, a_k = self.active_anchors(alive, state.t)
+        f = springs.forces(prm.stiffness, n) + anchor_forces(state.p, a_idx, a_pt, a_k, n)
+        f += m.masses[:, None] * prm.gravity[None, :]
+        return (i, j), springs, f * alive[:, None]
+
+    def damping(self, state: State, alive: np.ndarray, i, j) -> np.ndarray:
+        """The damping forces (5.6) at ``state``, (n, 3)."""
+        prm = self.model.params
+        return damping_forces(state.v, i, j, self._pair_terms(i, j).deg, prm.c_vis, prm.c_lap, alive)
+
+    def build_system(self, state: State, alive: np.ndarray | None = None):
+        """The implicit system at ``state``: A (BSR, 3n x 3n), rhs (3n,), diagonal blocks
+        (n, 3, 3); the right-hand side as the integrator wants it."""
+        m, prm = self.model, self.model.params
+        h, n = prm.dt, m.n
+        alive = m.alive_at(state.t) if alive is None else alive
+        (i, j), springs, f = self.forces(state, alive)
+        terms = self._pair_terms(i, j)
+        damp = (prm.c_vis + prm.c_lap * (terms.deg > 0)) * alive
+        a_idx, _, a_k = self.active_anchors(alive, state.t)
+        k_frame = np.bincount(a_idx, weights=a_k, minlength=n)
+        # A = M - h ∂f/∂v - h² ∂f/∂p: off-diagonal -h c_lap / sqrt(|O_i||O_j|) I - h² K_ij,
+        # diagonal (m + h c_i + h² k_frame) I + h² Σ_j K_ij   (5.14-5.16), built from
+        # K = a I + b n nᵀ without (m, 3, 3) temporaries
+        iso, along = springs.stiffness_parts(prm.stiffness, clamped=self.clamped)
+        off = self._blocks(len(i))                       # into a reused buffer
+        unit, scale, off_iso = springs.n, -h * h * along, h * prm.c_lap * terms.lap + h * h * iso
+
+        def fill(sl):                                    # -h² b n nᵀ - (h c_lap w + h² a) I
+            np.multiply(unit[sl, :, None], unit[sl, None, :], out=off[sl])
+            off[sl] *= scale[sl, None, None]
+            off[sl].reshape(-1, 9)[:, ::4] -= off_iso[sl, None]
+        in_parts(fill, len(i))
+        # h² Σ_j K_ij = -Σ_j off_ij - h c_lap Σ_j w_ij I
+        diag = -self.assembler.spring_sums(n, i, j, off)
+        diag.reshape(-1, 9)[:, ::4] += (m.masses + h * damp + h * h * k_frame
+                                        - h * prm.c_lap * terms.lap_sum)[:, None]
+        A = self.assembler.assemble(n, i, j, diag, off)
+        self.matrix_builds += 1
+        rhs = m.masses[:, None] * state.v + h * f
+        if self.method.damping_on_rhs:      # the thesis's literal (5.13): damping counted again
+            rhs += h * self.damping(state, alive, i, j)
+        return A, rhs.ravel(), diag
+
+    def solve(self, state: State, A, rhs, diag) -> np.ndarray:
+        """v⁺ (3n,) from the system; raises SimulationError where the solve fails."""
+        x, info = self.linear.solve(A, rhs, state.v.ravel(), diag, self.past)
+        self.last = StepReport(len(self.pairs[0]), info.iterations, info.residual)
+        self.cg_iterations += info.iterations
+        if not info.converged:
+            r = (rhs - A @ np.nan_to_num(x)).reshape(self.model.n, 3)
+            worst = np.argsort(-np.linalg.norm(r, axis=1))[:5]
+            raise SimulationError(f"{self.linear.failure()} (relative residual {info.residual:.3g}); "
+                                  "try a smaller dt, jacobian: clamped, or more max_iter",
+                                  state.step, state.t, [int(b) for b in worst])
+        return x
+
+    # -- the step --------------------------------------------------------------------
+    def step(self, state: State) -> State:
+        """The state one step of dt later; raises SimulationError on divergence."""
+        m, h = self.model, self.model.params.dt
+        alive = m.alive_at(state.t)
+        self.last = StepReport(0, 0, 0.0)
+        v_new = self.method.velocities(self, state, alive)
+        v_new = np.where(alive[:, None], v_new, state.v)
+        p_new = state.p + h * v_new * alive[:, None]
+        self._check(state, p_new, v_new)
+        self.steps += 1
+        self.last.contacts = len(self.pairs[0])
+        t_new = (state.step + 1) * h
+        return State(p_new, v_new, m.alive_at(t_new), t_new, state.step + 1)
+
+    def _check(self, state: State, p_new, v_new):
+        bad = ~(np.all(np.isfinite(p_new), axis=1) & np.all(np.isfinite(v_new), axis=1))
+        if bad.any():
+            raise SimulationError("a position or velocity became NaN or infinite",
+                                  state.step, state.t, np.flatnonzero(bad).tolist())
+        jump = np.linalg.norm(p_new - state.p, axis=1) > RUNAWAY * self.model.radii
+        if jump.any():
+            raise SimulationError(f"it diverged: bubbles moved more than {RUNAWAY:g} radii in one "
+                                  f"step; try a smaller dt or {self.method.divergence_hint}",
+                                  state.step, state.t, np.flatnonzero(jump).tolist())

@@ -1,0 +1,22 @@
+"""Scenes whose trajectories are kept as references (tests/references/trajectories.npz,
+made by tools/make_references.py): a Bubble Show, a foam relaxing, bubbles arriving, and
+a foam falling under the default gravity."""
+import os
+
+from foamcli import load_scene, load_scene_text, simulate
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# name -> (scene file or None, scene text or None, record every K steps)
+CASES = {
+    "bubble-show-cube": ("scenes/bubble-show-cube.yaml", None, 50),
+    "foam-120": ("scenes/foam-120.yaml", None, 40),
+    "sequence": ("scenes/sequence.yaml", None, 100),
+    "falling-foam-300": (None, "simulation: {steps: 60}\nfoam: [{count: 300, seed: 4}]\n", 10),
+}
+
+
+def run_case(name: str):
+    path, text, every = CASES[name]
+    scene = load_scene(os.path.join(ROOT, path)) if path else load_scene_text(text, name)
+    return simulate(scene, every=every)
