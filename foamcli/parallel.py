@@ -1,7 +1,7 @@
 """Work split over the cores: numpy's loops and scipy's sparse kernels release the GIL,
 so plain threads run them side by side. The simulation's large passes (spring geometry,
-spring blocks, placing them in the matrix, CG's products) are memory bound and run about
-twice as fast on both cores of this machine."""
+spring blocks, placing them in the matrix, CG's products) are memory bound and gain
+from a second core."""
 from __future__ import annotations
 
 import os
@@ -28,8 +28,7 @@ def pool(workers: int):
 
 def in_parts(fn, m: int, min_items: int | None = None) -> None:
     """fn(slice) over [0, m), in one part per core from ``min_items`` items on (default
-    PARALLEL_MIN_ITEMS; at 100k bubbles: filling the 660k spring blocks 58 -> 29 ms,
-    placing them 43 -> 23)."""
+    PARALLEL_MIN_ITEMS)."""
     k = threads()
     if k < 2 or m < (PARALLEL_MIN_ITEMS if min_items is None else min_items):
         fn(slice(0, m))

@@ -2,7 +2,7 @@
 // the bubble's cell on n·x <= delta, and a flag, 1 where this bubble draws the wall's film
 // (0: the neighbour draws it). A bubble's walls are entries [first, first + count).
 #ifdef WALL_BUFFER
-// GL 4.3+: storage buffers, read as plain memory (llvmpipe's texelFetch costs ~4x more)
+// GL 4.3+: storage buffers, read as plain memory (cheaper than texelFetch on llvmpipe)
 layout(std430, binding = 0) readonly buffer WallPlanes { vec4 wall_planes[]; };
 layout(std430, binding = 1) readonly buffer WallFlags { float wall_flags[]; };
 vec4 wall_plane(int k) { return wall_planes[k]; }

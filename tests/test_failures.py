@@ -104,6 +104,164 @@ def test_the_command_line_gives_exit_2_and_no_traceback_on_fuzzed_scenes(tmp_pat
             assert re.match(rf"^{re.escape(str(path))}(:\d+(:\d+)?)?: ", res.stderr), res.stderr
 
 
+# --- past the loader: scenes that validate run or fail cleanly ----------------------------
+EXTREMES = [0, 1e-300, 1e-12, 1e-5, 1e-3, 0.1, 1, 10, 179.9, 1e3, -1e3, 1e4, -1e4, 1e5, 1e6,
+            1e9, 1e12, 1e300, -1e300, 5e-324]
+ENUMS = {"integrator": ["backward-euler", "thesis", "symplectic-euler"], "jacobian": ["clamped", "exact"],
+         "contacts": ["walls", "overlap"], "surfaces": ["exact", "mesh"]}
+
+
+def _numeric_leaves(d, path=()):
+    if isinstance(d, dict):
+        for k, v in d.items():
+            yield from _numeric_leaves(v, path + (k,))
+    elif isinstance(d, list):
+        for i, v in enumerate(d):
+            yield from _numeric_leaves(v, path + (i,))
+    elif isinstance(d, (int, float)) and not isinstance(d, bool):
+        yield path
+
+
+def _put(d, path, value):
+    for k in path[:-1]:
+        d = d[k]
+    d[path[-1]] = value
+
+
+@pytest.fixture(scope="module")
+def seed_data():
+    import yaml
+    return [yaml.safe_load(t) for t in SEEDS]
+
+
+@settings(max_examples=200, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_mutated_scenes_that_validate_simulate_and_render_or_fail_cleanly(data, seed_data, gl, tmp_path):
+    """Schema-shaped values at extreme magnitudes: what the loader accepts must simulate
+    (a few steps) and draw (one small frame), or stop with a foamsim error (a numerical
+    fault: exit 4), never crash."""
+    import copy
+    import yaml
+    from foamcli.errors import FoamError
+    from foamcli.pipeline import plan_render, run_render
+    d = copy.deepcopy(data.draw(st.sampled_from(seed_data)))
+    d.setdefault("simulation", {})["steps"] = 3
+    for f in d.get("foam") or []:
+        f["count"] = min(f.get("count", 10), 40)
+    leaves = [p for p in _numeric_leaves(d) if p != ("simulation", "steps")]
+    for path in data.draw(st.lists(st.sampled_from(leaves), min_size=1, max_size=3)):
+        _put(d, path, data.draw(st.sampled_from(EXTREMES)))
+    for key, choices in ENUMS.items():
+        if data.draw(st.booleans()):
+            section = "render" if key == "surfaces" else "simulation"
+            d.setdefault(section, {})[key] = data.draw(st.sampled_from(choices))
+    path = tmp_path / "fuzz.yaml"
+    path.write_text(yaml.safe_dump(d))
+    try:
+        scene = load_scene_text(path.read_text(), str(path))
+    except SceneError:
+        return
+    try:
+        from foamcli import simulate
+        simulate(scene)
+        out = tmp_path / "frames"
+        out.mkdir(exist_ok=True)
+        run_render(plan_render(str(path), str(out / "f_#.png"), size=(32, 24), frames=(0, 0)), ctx=gl)
+    except FoamError as exc:
+        assert "Traceback" not in str(exc) and str(exc).strip()
+
+
+EVERY_SECTION = {
+    "simulation": {"steps": 3},
+    "bubbles": [{"position": [0.3, 0, 0], "radius": 0.04, "velocity": [0, 0.1, 0], "mass": 0.001,
+                 "spawn": 0.0}],
+    "formations": [{"kind": "cube", "center": [-0.3, 0, 0], "radius": 0.05, "center_radius": 0.05,
+                    "start": 0.0, "interval": 0.0, "jitter": 0.1,
+                    "frame": {"stiffness": 100.0, "release": 1.0}}],
+    "foam": [{"count": 20, "radius": [0.03, 0.05], "center": [0, 0.3, 0], "spawn": 0.0}],
+    "camera": {"position": [0.6, 0.4, 0.8], "target": [0, 0, 0], "up": [0, 1, 0], "fov": 40, "orbit": 10},
+}
+
+
+def _bounded_fields(spec, path=()):
+    """(path, bound) for every bound of every number of the schema that EVERY_SECTION has."""
+    from foamcli.scene.schema import Field
+    if spec.kind == "object":
+        for k, f in spec.fields.items():
+            yield from _bounded_fields(f, path + (k,))
+    elif spec.kind == "list":
+        yield from _bounded_fields(spec.item, path + (0,))
+    elif spec.kind in ("number", "vec3", "range", "gravity"):
+        for bound in (spec.minimum, spec.maximum):
+            if bound is not None:
+                yield path, bound
+    assert isinstance(spec, Field)
+
+
+def _edge_cases():
+    import copy
+    from foamcli.scene.schema import SCENE
+    for path, bound in _bounded_fields(SCENE):
+        d = copy.deepcopy(EVERY_SECTION)
+        node = d
+        try:
+            for k in path[:-1]:
+                node = node[k] if not isinstance(node, dict) else node.setdefault(k, {})
+        except (IndexError, KeyError):
+            continue
+        old = node.get(path[-1]) if isinstance(node, dict) else None
+        if isinstance(old, list):
+            node[path[-1]] = [bound] * len(old)
+        elif path[-1] == "gravity":
+            node[path[-1]] = [0.0, bound, 0.0]
+        else:
+            node[path[-1]] = bound
+        yield ".".join(map(str, path)) + f"={bound:g}", d
+
+
+EDGE_CASES = list(_edge_cases())
+
+
+def test_scenes_at_every_edge_of_the_ranges_simulate_and_render_or_fail_cleanly(gl, tmp_path):
+    """Every bounded number of the schema at each end of its range, in a scene with every
+    section: it loads, simulates a few steps and draws a frame, or stops with a foamsim
+    error, never a crash."""
+    import yaml
+    from foamcli import simulate
+    from foamcli.errors import FoamError
+    from foamcli.pipeline import plan_render, run_render
+    assert len(EDGE_CASES) > 40
+    outcomes = {}
+    for name, d in EDGE_CASES:
+        path = tmp_path / "edge.yaml"
+        path.write_text(yaml.safe_dump(d))
+        try:
+            load_scene_text(path.read_text(), str(path))
+            simulate(load_scene_text(path.read_text(), str(path)))
+            run_render(plan_render(str(path), str(tmp_path / "f_#.png"), size=(32, 24),
+                                   frames=(0, 0)), ctx=gl)
+            outcomes[name] = "ok"
+        except FoamError as exc:
+            assert str(exc).strip() and "Traceback" not in str(exc), name
+            outcomes[name] = type(exc).__name__
+    assert sum(o == "ok" for o in outcomes.values()) > len(outcomes) // 2, outcomes
+
+
+def test_extreme_but_valid_scene_exits_4_with_step_time_bubbles(tmp_path):
+    path = tmp_path / "stiff.yaml"
+    path.write_text("""
+simulation: {dt: 1, steps: 5, stiffness: 1.0e9, integrator: symplectic-euler}
+bubbles:
+  - {position: [0, 0, 0], radius: 1.0e-5}
+  - {position: [1.0e-5, 0, 0], radius: 1.0e-5, velocity: [1000, 0, 0]}
+""")
+    res = foamsim("simulate", path, "-o", tmp_path / "t.npz")
+    assert res.returncode == 4, res.stderr
+    assert re.search(r"simulation failed at step \d+ \(t = [\d.e+-]+ s\).*bubbles \d", res.stderr)
+    assert "Traceback" not in res.stderr
+
+
 def test_alias_bomb_is_refused_quickly():
     bomb = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
         f"{c}: &{c} [*{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}, *{p}]\n"
@@ -115,9 +273,9 @@ def test_alias_bomb_is_refused_quickly():
 
 
 @pytest.mark.parametrize("text, key", [
-    ("simulation: {dt: 0}\n", "simulation.dt: must be > 0"),
-    ("camera: {fov: -5}\n", "camera.fov: must be > 0"),
-    ("formations: [{kind: cube, radius: -0.05}]\n", "formations[0].radius: must be > 0"),
+    ("simulation: {dt: 0}\n", "simulation.dt: must be > 0 and <= 1"),
+    ("camera: {fov: -5}\n", "camera.fov: must be >= 0.1"),
+    ("formations: [{kind: cube, radius: -0.05}]\n", "formations[0].radius: must be >= 1e-05"),
     ("foam: [{count: 0}]\n", "foam[0].count: must be >= 1"),
     ("bubbles: [{position: [0, 0, 0], radius: 0.05, mass: -1}]\n", "bubbles[0].mass: must be > 0"),
     ("bubbles: [{position: [0, 0, 0], radius: 0.05, spawn: -1}]\n", "bubbles[0].spawn: must be >= 0"),

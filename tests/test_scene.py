@@ -37,12 +37,22 @@ def test_json_schema_is_closed_and_lists_every_key():
 
 
 @pytest.mark.parametrize("text, expected", [
-    ("simulation:\n  dt: -0.01\n" + MINIMAL, "test.yaml:2:7: simulation.dt: must be > 0 (got -0.01)"),
+    ("simulation:\n  dt: -0.01\n" + MINIMAL, "test.yaml:2:7: simulation.dt: must be > 0 and <= 1 (got -0.01)"),
     ("simulation:\n  stifness: 3\n" + MINIMAL, "test.yaml:2:3: simulation.stifness: unknown key; did you mean 'stiffness'?"),
-    (MINIMAL + "camera: {fov: 0}\n", "test.yaml:2:15: camera.fov: must be > 0 (got 0)"),
-    (MINIMAL + "camera: {fov: 180}\n", "camera.fov: must be < 180"),
-    ("bubbles: [{position: [0, 0, 0], radius: -1}]\n", "test.yaml:1:41: bubbles[0].radius: must be > 0 (got -1)"),
-    ("bubbles: [{position: [0, 0, 0], radius: 0}]\n", "bubbles[0].radius: must be > 0"),
+    (MINIMAL + "camera: {fov: 0}\n", "test.yaml:2:15: camera.fov: must be >= 0.1 and < 180 (got 0)"),
+    (MINIMAL + "camera: {fov: 180}\n", "camera.fov: must be >= 0.1 and < 180 (got 180)"),
+    ("bubbles: [{position: [0, 0, 0], radius: -1}]\n", "test.yaml:1:41: bubbles[0].radius: must be >= 1e-05 and <= 10 (got -1)"),
+    ("bubbles: [{position: [0, 0, 0], radius: 0}]\n", "bubbles[0].radius: must be >= 1e-05 and <= 10 (got 0)"),
+    # physical ranges, with the range in the message
+    ("bubbles: [{position: [0, 0, 1e300], radius: 0.05}]\n", "bubbles[0].position[2]: must be >= -1000 and <= 1000 (got 1e300)"),
+    ("bubbles: [{position: [0, 0, 0], radius: 0.05, velocity: [1e5, 0, 0]}]\n", "bubbles[0].velocity[0]: must be >= -1000 and <= 1000"),
+    ("foam: [{count: 3, radius: [0.03, 1e300]}]\n", "foam[0].radius[1]: must be >= 1e-05 and <= 10 (got 1e300)"),
+    ("foam: [{count: 3, radius: 1e-9}]\n", "foam[0].radius: must be >= 1e-05 and <= 10"),
+    ("simulation: {gravity: [0, -1e9, 0]}\n" + MINIMAL, "simulation.gravity[1]: must be >= -10000 and <= 10000"),
+    ("simulation: {stiffness: 1e20}\n" + MINIMAL, "simulation.stiffness: must be > 0 and <= 1e+09"),
+    (MINIMAL + "camera: {position: [1e30, 0, 0]}\n", "camera.position[0]: must be >= -10000 and <= 10000"),
+    (MINIMAL + "camera: {fov: 5e-324}\n", "camera.fov: must be >= 0.1 and < 180"),
+    (MINIMAL + "camera: {orbit: 1e300}\n", "camera.orbit: must be >= -100000 and <= 100000"),
     ("bubbles: [{position: [0, 0, 0], radius: 1, mass: 0}]\n", "bubbles[0].mass: must be > 0"),
     ("bubbles: [{position: [0, 0], radius: 1}]\n", "bubbles[0].position: expected a list of 3 numbers"),
     ("bubbles: [{radius: 1}]\n", "bubbles[0].position: is required"),
@@ -116,7 +126,7 @@ def test_cli_validate_and_schema(tmp_path):
     bad.write_text("simulation:\n  dt: -0.01\n" + MINIMAL)
     res = foamsim("validate", bad)
     assert res.returncode == 2
-    assert res.stderr.strip() == f"{bad}:2:7: simulation.dt: must be > 0 (got -0.01)"
+    assert res.stderr.strip() == f"{bad}:2:7: simulation.dt: must be > 0 and <= 1 (got -0.01)"
     assert "Traceback" not in res.stderr
     res = foamsim("validate", tmp_path / "missing.yaml")
     assert res.returncode == 2 and "cannot read scene" in res.stderr

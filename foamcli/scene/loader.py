@@ -196,15 +196,8 @@ class _Checker:
         return value
 
     def _bounds(self, spec, node, key, value):
-        got = f"(got {_show(node)})"
-        if spec.minimum is not None and value < spec.minimum:
-            self.fail(node, key, f"must be >= {spec.minimum:g} {got}")
-        if spec.exclusive_minimum is not None and value <= spec.exclusive_minimum:
-            self.fail(node, key, f"must be > {spec.exclusive_minimum:g} {got}")
-        if spec.maximum is not None and value > spec.maximum:
-            self.fail(node, key, f"must be <= {spec.maximum:g} {got}")
-        if spec.exclusive_maximum is not None and value >= spec.exclusive_maximum:
-            self.fail(node, key, f"must be < {spec.exclusive_maximum:g} {got}")
+        if not _within(spec, value):
+            self.fail(node, key, f"must be {_range_text(spec)} (got {_show(node)})")
 
     def _boolean(self, spec, node, value, key):
         if not isinstance(value, bool):
@@ -226,23 +219,22 @@ class _Checker:
                                  f"(got {_show(node)}){hint}")
         return value
 
-    def _numbers(self, node, key, count):
+    def _numbers(self, node, key, count, spec=None):
+        """``count`` numbers, each within the bounds of ``spec`` (if any)."""
         if not isinstance(node, yaml.SequenceNode) or len(node.value) != count:
             self.fail(node, key, f"expected a list of {count} numbers, like "
                                  f"[{', '.join(['0.0'] * count)}], got {_show(node)}")
-        num = Field("number", "")
+        num = Field("number", "") if spec is None else _component(spec)
         return [self.check(num, item, f"{key}[{i}]") for i, item in enumerate(node.value)]
 
     def _vec3(self, spec, node, value, key):
-        return self._numbers(node, key, 3)
+        return self._numbers(node, key, 3, spec)
 
     def _range(self, spec, node, value, key):
         if isinstance(node, yaml.ScalarNode):
-            lo = hi = self._number(Field("number", ""), node, value, key)
+            lo = hi = self._number(_component(spec), node, value, key)
         else:
-            lo, hi = self._numbers(node, key, 2)
-        if lo <= 0 or hi <= 0:
-            self.fail(node, key, f"radii must be > 0 (got {lo:g}, {hi:g})")
+            lo, hi = self._numbers(node, key, 2, spec)
         if lo > hi:
             self.fail(node, key, f"the first value is the smaller one (got [{lo:g}, {hi:g}])")
         return [lo, hi]
@@ -252,7 +244,7 @@ class _Checker:
             return False
         if isinstance(value, bool):
             self.fail(node, key, "give a vector like [0, -9.78, 0], or false to leave gravity out")
-        return self._numbers(node, key, 3)
+        return self._numbers(node, key, 3, spec)
 
 
 def _check_across(scene: Scene) -> None:
@@ -340,6 +332,33 @@ def _explicit(node) -> bool:
     """Whether the str tag was written (!!str) rather than resolved."""
     resolved = yaml.SafeLoader.resolve(yaml.SafeLoader, yaml.ScalarNode, node.value, (True, False))
     return resolved != node.tag
+
+
+def _component(spec: Field) -> Field:
+    """A number field with the bounds of a vector's or range's components."""
+    return Field("number", "", minimum=spec.minimum, exclusive_minimum=spec.exclusive_minimum,
+                 maximum=spec.maximum, exclusive_maximum=spec.exclusive_maximum)
+
+
+def _within(spec: Field, value) -> bool:
+    return not ((spec.minimum is not None and value < spec.minimum)
+                or (spec.exclusive_minimum is not None and value <= spec.exclusive_minimum)
+                or (spec.maximum is not None and value > spec.maximum)
+                or (spec.exclusive_maximum is not None and value >= spec.exclusive_maximum))
+
+
+def _range_text(spec: Field) -> str:
+    """The allowed values in words: '> 0', '>= 1e-05 and <= 10', ..."""
+    parts = []
+    if spec.minimum is not None:
+        parts.append(f">= {spec.minimum:g}")
+    elif spec.exclusive_minimum is not None:
+        parts.append(f"> {spec.exclusive_minimum:g}")
+    if spec.maximum is not None:
+        parts.append(f"<= {spec.maximum:g}")
+    elif spec.exclusive_maximum is not None:
+        parts.append(f"< {spec.exclusive_maximum:g}")
+    return " and ".join(parts)
 
 
 def _join(key: str, name: str) -> str:

@@ -14,6 +14,19 @@ FORMATION_KINDS = (
 )
 REQUIRED = object()   # marks a key that has no default
 
+# Physical ranges: a value outside them describes no foam foamsim can simulate or draw,
+# and would end in overflows deep inside a run. Generous on purpose.
+MAX_COORDINATE = 1.0e3           # m: bubbles and clusters within a kilometre of the origin
+MAX_CAMERA_COORDINATE = 1.0e4    # m: the camera may stand further out
+MIN_RADIUS, MAX_RADIUS = 1.0e-5, 10.0   # m: from micro-foam (10 µm) to giant bubbles
+MAX_SPEED = 1.0e3                # m/s, each component of a start velocity
+MAX_TIME = 1.0e6                 # s: spawn and release times, intervals (11 days)
+MAX_MASS = 1.0e3                 # kg
+MAX_STIFFNESS = 1.0e9            # N/m: spring and frame stiffness
+MAX_DAMPING = 1.0e6              # kg/s
+MAX_GRAVITY = 1.0e4              # m/s², each component (a thousand g)
+MAX_ORBIT = 1.0e5                # degrees per second
+
 
 @dataclass(frozen=True)
 class Field:
@@ -38,8 +51,9 @@ def _num(doc, default=REQUIRED, **kw):
     return Field("number", doc, default, **kw)
 
 
-def _vec(doc, default=REQUIRED):
-    return Field("vec3", doc, default)
+def _vec(doc, default=REQUIRED, bound=None):
+    """Three numbers, each within [-bound, bound] where a bound is given."""
+    return Field("vec3", doc, default, minimum=None if bound is None else -bound, maximum=bound)
 
 
 def _obj(doc, **fields):
@@ -53,13 +67,16 @@ SCENE = _obj(
         "the spring-foam simulation (model.md §2-4)",
         dt=_num("time step h, s", 0.01, exclusive_minimum=0.0, maximum=1.0),
         steps=Field("integer", "fixed number of steps", 600, minimum=0),
-        stiffness=_num("spring constant k_s, N/m (thesis 5.3)", 40.0, exclusive_minimum=0.0),
+        stiffness=_num("spring constant k_s, N/m (thesis 5.3)", 40.0, exclusive_minimum=0.0,
+                       maximum=MAX_STIFFNESS),
         damping=_obj(
             "damping coefficients (thesis 5.6)",
-            viscous=_num("c_vis, kg/s", 0.02, minimum=0.0),
-            laplacian=_num("c_lap, kg/s, on the normalised graph Laplacian", 0.05, minimum=0.0),
+            viscous=_num("c_vis, kg/s", 0.02, minimum=0.0, maximum=MAX_DAMPING),
+            laplacian=_num("c_lap, kg/s, on the normalised graph Laplacian", 0.05, minimum=0.0,
+                           maximum=MAX_DAMPING),
         ),
-        gravity=Field("gravity", "m/s^2, or false to leave gravity out", [0.0, -9.78, 0.0]),
+        gravity=Field("gravity", "m/s^2, or false to leave gravity out", [0.0, -9.78, 0.0],
+                      minimum=-MAX_GRAVITY, maximum=MAX_GRAVITY),
         integrator=Field("enum", "time integration: backward-euler (correct right-hand side), "
                          "thesis (its literal right-hand side, damping counted twice), "
                          "symplectic-euler (explicit baseline)", "backward-euler",
@@ -77,7 +94,7 @@ SCENE = _obj(
             rtol=_num("relative residual at which CG stops", 1.0e-6,
                       exclusive_minimum=0.0, exclusive_maximum=1.0),
             max_iter=Field("integer", "CG iteration limit; reaching it stops the run", 500,
-                           minimum=1),
+                           minimum=1, maximum=1_000_000),
             preconditioner=Field("enum", "CG preconditioner", "jacobi",
                                  choices=("none", "jacobi", "block-jacobi")),
         ),
@@ -85,53 +102,57 @@ SCENE = _obj(
     ),
     bubbles=Field("list", "explicit bubbles", [], item=_obj(
         "one bubble",
-        position=_vec("centre, m"),
-        radius=_num("radius, m", exclusive_minimum=0.0),
-        velocity=_vec("initial velocity, m/s", [0.0, 0.0, 0.0]),
+        position=_vec("centre, m", bound=MAX_COORDINATE),
+        radius=_num("radius, m", minimum=MIN_RADIUS, maximum=MAX_RADIUS),
+        velocity=_vec("initial velocity, m/s", [0.0, 0.0, 0.0], bound=MAX_SPEED),
         mass=_num("kg; default: soap film plus the air it holds (foamcli.sim.model.default_mass)",
-                  None, exclusive_minimum=0.0, nullable=True),
+                  None, exclusive_minimum=0.0, maximum=MAX_MASS, nullable=True),
         smoky=Field("boolean", "filled with smoke: drawn milky white", False),
-        spawn=_num("s: the bubble enters the scene at this time", 0.0, minimum=0.0),
+        spawn=_num("s: the bubble enters the scene at this time", 0.0, minimum=0.0,
+                   maximum=MAX_TIME),
     )),
     formations=Field("list", "Bubble Show formations, expanded into bubbles", [], item=_obj(
         "one formation: outer bubbles on the face normals of a polyhedron, smoky centre last",
         kind=Field("enum", "the polyhedron the centre is pressed into", REQUIRED,
                    choices=FORMATION_KINDS),
-        center=_vec("centre of the formation, m", [0.0, 0.0, 0.0]),
-        radius=_num("radius of the outer bubbles, m", 0.05, exclusive_minimum=0.0),
+        center=_vec("centre of the formation, m", [0.0, 0.0, 0.0], bound=MAX_COORDINATE),
+        radius=_num("radius of the outer bubbles, m", 0.05, minimum=MIN_RADIUS, maximum=MAX_RADIUS),
         center_radius=_num("radius of the smoky centre, m (default: radius)", None,
-                           exclusive_minimum=0.0, nullable=True),
-        start=_num("s: first bubble's spawn time", 0.0, minimum=0.0),
+                           minimum=MIN_RADIUS, maximum=MAX_RADIUS, nullable=True),
+        start=_num("s: first bubble's spawn time", 0.0, minimum=0.0, maximum=MAX_TIME),
         interval=_num("s between consecutive bubbles; the smoky centre comes last", 0.4,
-                      minimum=0.0),
+                      minimum=0.0, maximum=MAX_TIME),
         smoky=Field("boolean", "whether the centre is filled with smoke", True),
         jitter=_num("random displacement of each start position, in outer radii", 0.0,
                     minimum=0.0, maximum=0.5),
         frame=_obj(
             "the performer's wire frame: a spring holding each outer bubble to its slot",
             stiffness=_num("N/m; default 100 x simulation.stiffness; 0 leaves the formation "
-                           "free (it buckles, model.md §7)", None, minimum=0.0, nullable=True),
+                           "free (it buckles, model.md §7)", None, minimum=0.0,
+                           maximum=1000 * MAX_STIFFNESS, nullable=True),
             release=_num("s: the frame lets go at this time (default: never)", None,
-                         minimum=0.0, nullable=True),
+                         minimum=0.0, maximum=MAX_TIME, nullable=True),
         ),
     )),
     foam=Field("list", "random foam clusters, grown bubble by bubble", [], item=_obj(
         "one foam cluster",
         count=Field("integer", "number of bubbles", REQUIRED, minimum=1),
-        radius=Field("range", "radii drawn uniformly from [min, max], m", [0.02, 0.05]),
-        center=_vec("centre of the cluster, m", [0.0, 0.0, 0.0]),
-        spawn=_num("s: the cluster enters the scene at this time", 0.0, minimum=0.0),
+        radius=Field("range", "radii drawn uniformly from [min, max], m", [0.02, 0.05],
+                     minimum=MIN_RADIUS, maximum=MAX_RADIUS),
+        center=_vec("centre of the cluster, m", [0.0, 0.0, 0.0], bound=MAX_COORDINATE),
+        spawn=_num("s: the cluster enters the scene at this time", 0.0, minimum=0.0,
+                   maximum=MAX_TIME),
         seed=Field("integer", "random seed (default: simulation.seed + index)", None,
                    minimum=0, nullable=True),
     )),
     camera=_obj(
         "the camera",
-        position=_vec("eye, m", [0.4, 0.25, 0.6]),
-        target=_vec("point looked at, m", [0.0, 0.0, 0.0]),
-        up=_vec("up direction", [0.0, 1.0, 0.0]),
-        fov=_num("vertical field of view, degrees", 40.0, exclusive_minimum=0.0,
-                 exclusive_maximum=180.0),
-        orbit=_num("degrees per second the camera circles the target about up", 0.0),
+        position=_vec("eye, m", [0.4, 0.25, 0.6], bound=MAX_CAMERA_COORDINATE),
+        target=_vec("point looked at, m", [0.0, 0.0, 0.0], bound=MAX_CAMERA_COORDINATE),
+        up=_vec("up direction (any length but zero)", [0.0, 1.0, 0.0], bound=1.0e6),
+        fov=_num("vertical field of view, degrees", 40.0, minimum=0.1, exclusive_maximum=180.0),
+        orbit=_num("degrees per second the camera circles the target about up", 0.0,
+                   minimum=-MAX_ORBIT, maximum=MAX_ORBIT),
     ),
     render=_obj(
         "drawing and output",
@@ -182,22 +203,23 @@ def json_schema() -> dict:
             return out
         simple = {"number": "number", "integer": "integer", "boolean": "boolean",
                   "string": "string", "enum": "string"}
+        bounds = {name: getattr(spec, key) for key, name in (
+            ("minimum", "minimum"), ("exclusive_minimum", "exclusiveMinimum"),
+            ("maximum", "maximum"), ("exclusive_maximum", "exclusiveMaximum"))
+            if getattr(spec, key) is not None}
+        component = {"type": "number", **bounds}      # a vector's or range's numbers
         if spec.kind in simple:
             out["type"] = [simple[spec.kind], "null"] if spec.nullable else simple[spec.kind]
+            out.update(bounds)
         elif spec.kind == "vec3":
-            out.update(type="array", items={"type": "number"}, minItems=3, maxItems=3)
+            out.update(type="array", items=component, minItems=3, maxItems=3)
         elif spec.kind == "range":
-            out.update(type="array", items={"type": "number", "exclusiveMinimum": 0},
-                       minItems=2, maxItems=2)
+            out.update(type="array", items=component, minItems=2, maxItems=2)
         elif spec.kind == "gravity":
-            out["oneOf"] = [{"type": "array", "items": {"type": "number"},
-                             "minItems": 3, "maxItems": 3}, {"const": False}]
+            out["oneOf"] = [{"type": "array", "items": component, "minItems": 3, "maxItems": 3},
+                            {"const": False}]
         if spec.choices:
             out["enum"] = list(spec.choices)
-        for key, name in (("minimum", "minimum"), ("exclusive_minimum", "exclusiveMinimum"),
-                          ("maximum", "maximum"), ("exclusive_maximum", "exclusiveMaximum")):
-            if getattr(spec, key) is not None:
-                out[name] = getattr(spec, key)
         if spec.default is not REQUIRED and spec.default is not None:
             out["default"] = spec.default
         return out

@@ -19,7 +19,7 @@ from .forces import rest_length
 _TRIES = 24          # candidate places per bubble and batch
 _NEIGHBOURS = 24     # nearest cluster bubbles checked for each candidate
 _MIN_GAP = 0.97      # a new bubble may sit at no less than 0.97 x rest length from any other
-_ORDER_BITS = 10     # spatial_order: 1024 cells a side (a 100k foam: ~46 bubbles a side)
+_ORDER_BITS = 10     # spatial_order: 1024 cells a side (far more than a foam has bubbles a side)
 
 
 def grow_foam(count: int, r_min: float, r_max: float, center, rng: np.random.Generator):
@@ -80,9 +80,8 @@ def grow_foam(count: int, r_min: float, r_max: float, center, rng: np.random.Gen
 
 def spatial_order(p: np.ndarray, bits: int = _ORDER_BITS) -> np.ndarray:
     """The permutation (n,) that numbers points (n, 3) along a Z-order (Morton) curve of
-    their bounding box: points near each other mostly get numbers near each other. At
-    100k bubbles the settled foam's matrix product takes 4.0 ms instead of 5.3, a step
-    ~10% less."""
+    their bounding box: points near each other mostly get numbers near each other, so
+    that the passes over the springs read memory nearly in order."""
     lo, span = p.min(axis=0), np.ptp(p, axis=0)
     cells = np.floor((p - lo) / np.where(span > 0, span, 1.0) * ((1 << bits) - 1)).astype(np.int64)
     key = np.zeros(len(p), np.int64)

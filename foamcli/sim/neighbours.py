@@ -50,7 +50,7 @@ class NeighbourList:
         (all of them, from a fresh tree); once a pair is listed, the end listed later has
         moved less than skin/3 since, the other less than 2 skin/3 (skin/3 before, skin/3
         after), so no pair left out can overlap yet. So a few fast bubbles in a large foam
-        cost their own pairs, not a new list (1.1 s at 100,000 bubbles); where many move,
+        cost their own pairs, not a new list; where many move,
         or bubbles spawn, the whole list is made again."""
         if self._list_p is None or not np.array_equal(alive, self._list_alive):
             fast = None
@@ -125,8 +125,8 @@ class NeighbourList:
         return ov.pairs
 
 def _squared_distances(p, i, j):
-    """|p_j - p_i|², (m,), one coordinate at a time (no (m, 3) temporaries: 2-3x faster for
-    the millions of candidate pairs of a large foam)."""
+    """|p_j - p_i|², (m,), one coordinate at a time (no (m, 3) temporaries, which cost
+    more than the arithmetic for the millions of candidate pairs of a large foam)."""
     d2 = np.zeros(len(i))
     for c in range(p.shape[1]):
         x = np.ascontiguousarray(p[:, c])
@@ -139,8 +139,8 @@ def _squared_distances(p, i, j):
 
 def _within_reach(p, r, i, j, skin):
     """The pairs (i < j) with |p_j - p_i| < r_i + r_j + skin, sorted by (i, j). One
-    coordinate at a time and sorted as one int64 key: at 100k bubbles the tree's 6.8M
-    pairs are filtered and sorted in 0.75 s, not 1.3-1.8 (arrays of (m, 3) and lexsort)."""
+    coordinate at a time and sorted as one int64 key (cheaper than (m, 3) arrays and a
+    lexsort)."""
     d2 = _squared_distances(p, i, j)
     reach = r.take(i)
     reach += r.take(j)

@@ -177,7 +177,14 @@ class FoamSolver:
         m, h = self.model, self.model.params.dt
         alive = m.alive_at(state.t)
         self.last = StepReport(0, 0, 0.0)
-        v_new = self.method.velocities(self, state, alive)
+        try:
+            v_new = self.method.velocities(self, state, alive)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+            # what the scene's ranges let through and still overflows (a foam pushed
+            # far past anything physical): a numerical fault, not a crash
+            raise SimulationError(f"a numerical fault ({type(exc).__name__}: {exc}); try a "
+                                  "smaller dt or milder values", state.step, state.t,
+                                  self._suspects(state)) from None
         v_new = np.where(alive[:, None], v_new, state.v)
         p_new = state.p + h * v_new * alive[:, None]
         self._check(state, p_new, v_new)
@@ -185,6 +192,14 @@ class FoamSolver:
         self.last.contacts = len(self.pairs[0])
         t_new = (state.step + 1) * h
         return State(p_new, v_new, m.alive_at(t_new), t_new, state.step + 1)
+
+    def _suspects(self, state: State) -> list[int]:
+        """The bubbles most likely behind a fault: non-finite ones, else the fastest."""
+        bad = ~(np.all(np.isfinite(state.p), axis=1) & np.all(np.isfinite(state.v), axis=1))
+        if bad.any():
+            return np.flatnonzero(bad).tolist()
+        speed = np.linalg.norm(state.v, axis=1) / self.model.radii
+        return np.argsort(-speed, kind="stable")[:5].tolist()
 
     def _check(self, state: State, p_new, v_new):
         bad = ~(np.all(np.isfinite(p_new), axis=1) & np.all(np.isfinite(v_new), axis=1))

@@ -40,7 +40,7 @@ class SpringSet:
     def with_faces(self, face, changed):
         """This set with new face weights ``face`` where ``changed`` (indices; None: any):
         the near scan is carried over, so that deciding a few walls again does not scan
-        every soft pair again (~8 ms at 10k bubbles)."""
+        every soft pair again."""
         new = SpringSet.__new__(SpringSet)
         new.i, new.j, new.face, new.rest, new.margin = self.i, self.j, face, self.rest, self.margin
         soft = face < 1.0

@@ -1,4 +1,17 @@
-"""The trajectory file of ``foamsim simulate`` (interfaces.md): a NumPy .npz."""
+"""The trajectory file of ``foamsim simulate``: a NumPy .npz (README, "Trajectory file").
+
+F records of N bubbles, every bubble of the scene in its fixed order:
+
+    t           (F,)       float64  simulated time of each record, s
+    step        (F,)       int64    step index of each record
+    positions   (F, N, 3)  float64  bubble centres, m
+    velocities  (F, N, 3)  float64  m/s
+    radii       (N,)       float64  each bubble's (free) radius, m
+    masses      (N,)       float64  kg
+    smoky       (N,)       bool
+    alive       (F, N)     bool     whether bubble i has entered the scene at record f
+    complete    ()         bool     False when a numerical fault stopped the run (message)
+"""
 from __future__ import annotations
 
 import os
@@ -9,14 +22,14 @@ import numpy as np
 from ..errors import SceneError
 from ..atomic import atomic_path
 
-# key -> (number of dimensions, dtype kind) of the interfaces.md table
+# key -> (number of dimensions, dtype kind) of the table above
 _KEYS = {"t": (1, "f"), "step": (1, "i"), "positions": (3, "f"), "velocities": (3, "f"),
          "radii": (1, "f"), "masses": (1, "f"), "smoky": (1, "b"), "alive": (2, "b")}
 
 
 @dataclass
 class Trajectory:
-    """Records of a run. F records of N bubbles; shapes as in interfaces.md."""
+    """Records of a run. F records of N bubbles; shapes as in the module's table."""
     t: np.ndarray            # (F,) s
     step: np.ndarray         # (F,) int64
     positions: np.ndarray    # (F, N, 3) m

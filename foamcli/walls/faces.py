@@ -45,7 +45,7 @@ def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
 
 def face_weights_in_parts(p, r, i, j, subset, adj, triples, third) -> np.ndarray:
     """face_weights of pairs ``subset``, one part per core: the visibility batches are
-    numpy (GIL released), so two threads decide the 10k foam's 63k walls in 200 ms, not 350."""
+    numpy (GIL released), so the parts run side by side."""
     out = np.empty(len(subset))
 
     def part(sl):
@@ -223,8 +223,7 @@ def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     e0, e1, third = rings
     n = len(r)
     key = e0 * n + e1
-    # looked up in key order, so that the search walks the pairs once (100k bubbles:
-    # 3.3M ring entries in 2.7M pairs, 0.6-1.0 s unsorted, 0.3 sorted first)
+    # looked up in key order, so that the search walks the pairs once
     by_key = np.argsort(key, kind="stable")
     key, third = key[by_key], third[by_key]
     pair_key = i * n + j                     # sorted (i, j) as the finder makes them

@@ -6,8 +6,7 @@ only if it is an edge of it, and the ring of bubbles around that edge bounds the
 so the finder takes its third bubbles from there (contacts._faces).
 
 While a foam settles its bubbles move a little each step and only a handful of the
-~6 n tetrahedra change: building the hull again every step (~0.3 s at 10,000 bubbles)
-is nearly all wasted. So the triangulation is kept, as a kinetic data structure:
+~6 n tetrahedra change: building the hull again every step is nearly all wasted. So the triangulation is kept, as a kinetic data structure:
 
 - each update checks the triangles around the bubbles that moved for local regularity:
   the vertex across a triangle must not lie below the lifted plane of the tetrahedron
@@ -98,8 +97,8 @@ class RegularTriangulation:
         centre = x.mean(axis=0)
         lift = np.c_[x - centre, np.sum((x - centre) ** 2, 1) - self._weights()]
         try:
-            # Q5 Q8: no outer planes, no near-inside points (neither is used): 100k bubbles
-            # 3.9 -> 2.8 s, the same tetrahedra on the bench foams and the scenes
+            # Q5 Q8: no outer planes, no near-inside points (neither is used, and qhull
+            # is faster without them; the tetrahedra are the same)
             hull = ConvexHull(lift, qhull_options="Qt Qbb Q5 Q8")
         except (QhullError, ValueError):
             self.tets = None
@@ -382,7 +381,7 @@ class RegularTriangulation:
 
 def _holding(flags: np.ndarray, tets: np.ndarray) -> np.ndarray:
     """Whether each tetrahedron (T, 4) holds a vertex whose flag (bool) is set, (T,): the
-    four flags of a row read as one int32 (at 100k bubbles 2 ms, not 18 with any(axis=1))."""
+    four flags of a row read as one int32 (far cheaper than any(axis=1))."""
     return flags[tets].view(np.int32).ravel() != 0
 
 
