@@ -18,7 +18,7 @@ def thesis_step(model: Model, state: State) -> State:
     prm = model.params
     h, n = prm.dt, model.n
     p, v = state.p, state.v
-    alive = model.spawn <= state.t + 1e-9 * h
+    alive = model.alive_at(state.t)
     # all pairs, as the thesis's code did
     i, j = np.triu_indices(n, 1)
     both = alive[i] & alive[j]
@@ -45,4 +45,4 @@ def thesis_step(model: Model, state: State) -> State:
     x = sla.cho_solve(sla.cho_factor(A), rhs)
     v_new = np.where(alive[:, None], x.reshape(n, 3), v)
     t_new = (state.step + 1) * h
-    return State(p + h * v_new * alive[:, None], v_new, model.spawn <= t_new, t_new, state.step + 1)
+    return State(p + h * v_new * alive[:, None], v_new, model.alive_at(t_new), t_new, state.step + 1)
