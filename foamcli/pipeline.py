@@ -139,14 +139,16 @@ def _simulated_frames(scene: Scene, frames: list[int], fps: float):
     from .sim.solver import FoamSolver
     model = build_model(scene)
     solver = FoamSolver(model)
-    extent = scene_extent(model.p0, model.radii, scene.data["camera"]["target"])
+    extent = None
     steps = nearest_records(step_times(model.params.steps, model.params.dt), frames, fps)
     k = 0
     for state in iter_states(model, solver):
+        if extent is None:              # the start's sphere radii, whatever is drawn
+            extent = scene_extent(state.p, solver.radii(state), scene.data["camera"]["target"])
         while k < len(frames) and steps[k] == state.step:
             # the springs at this state: the step from it reuses the decision
-            i, j, _ = solver.finder.springs(state.p, state.alive)
-            yield FrameState(frames[k], frame_time(frames[k], fps), state.p, model.radii,
+            i, j, _ = solver.finder.springs(state.p, state.alive, solver.radii(state))
+            yield FrameState(frames[k], frame_time(frames[k], fps), state.p, solver.radii(state),
                              model.smoky, state.alive, (i, j), extent)
             k += 1
         if k == len(frames):
@@ -156,10 +158,11 @@ def _simulated_frames(scene: Scene, frames: list[int], fps: float):
 def _trajectory_frames(tr, frames: list[int], fps: float, target):
     from .sim.contacts import ContactFinder
     finder = ContactFinder(tr.radii)
-    extent = scene_extent(tr.positions[0], tr.radii, target)
+    extent = scene_extent(tr.positions[0], tr.sphere_radii[0], target)
     for f, k in zip(frames, nearest_records(tr.t, frames, fps)):
-        yield FrameState(f, frame_time(f, fps), tr.positions[k], tr.radii, tr.smoky, tr.alive[k],
-                         finder.find(tr.positions[k], tr.alive[k]), extent)
+        radii = tr.sphere_radii[k]
+        yield FrameState(f, frame_time(f, fps), tr.positions[k], radii, tr.smoky, tr.alive[k],
+                         finder.springs(tr.positions[k], tr.alive[k], radii)[:2], extent)
 
 
 # -- walls → drawing → encoding ----------------------------------------------------------------

@@ -253,7 +253,8 @@ def test_grown_foam_comes_to_rest():
     with their faces it comes to rest: nothing moves, no spring changes, and the finder
     stops deciding walls again (every decision is reused: the fast step of a settled foam)."""
     model = build_model(scene("""
-        simulation: {gravity: false, stiffness: 50, damping: {viscous: 0.5, laplacian: 0.5}}
+        simulation: {gravity: false, stiffness: 50, damping: {viscous: 0.5, laplacian: 0.5},
+                     volume: free-radius}
         foam: [{count: 300, radius: [0.04, 0.06], seed: 5}]
     """))
     from foamcli.sim.solver import FoamSolver
@@ -323,7 +324,7 @@ def test_cube_formation_walls_do_not_flicker_with_tiny_motion():
 
 FOAM_500 = """
     simulation: {{steps: {steps}, gravity: false, contacts: {rule}, stiffness: 50,
-                  damping: {{viscous: 0.5, laplacian: 0.5}}}}
+                  damping: {{viscous: 0.5, laplacian: 0.5}}, volume: free-radius}}
     foam: [{{count: 500, radius: [0.04, 0.06], seed: 4}}]
 """
 

@@ -12,15 +12,15 @@ MAX_ANGLE_DEG = 1.5       # each wall normal within 1.5° of a face normal
 MAX_SPREAD = 0.02         # wall distances equal within 2%
 
 
-def settled_centre(kind, jitter=0.0, extra="", steps=300, rule="walls"):
+def settled_centre(kind, jitter=0.0, extra="", steps=300, rule="walls", volume="preserve"):
     tr = simulate(scene(f"""
-        simulation: {{steps: {steps}, contacts: {rule}}}
+        simulation: {{steps: {steps}, contacts: {rule}, volume: {volume}}}
         formations: [{{kind: {kind}, interval: 0.05, jitter: {jitter}, center: [0.3, 0.1, -0.2] {extra}}}]
     """), every=steps)
     p = tr.positions[-1]
     centre = len(p) - 1
     assert tr.smoky[centre] and tr.smoky.sum() == 1
-    return cell_walls(p, tr.radii, tr.alive[-1], centre)
+    return cell_walls(p, tr.sphere_radii[-1], tr.alive[-1], centre)
 
 
 @pytest.mark.parametrize("jitter", [0.0, 0.1])
@@ -30,15 +30,35 @@ def test_formation_centre_is_pressed_into_its_polyhedron(kind, jitter):
     extra_walls, angle, spread = shape_error(kind, normals, distances)
     assert extra_walls == 0, f"{len(normals)} walls for {len(formation_normals(kind))} faces"
     assert angle <= MAX_ANGLE_DEG
-    assert spread <= MAX_SPREAD
+    # faces alike by the polyhedron's symmetry lie alike: a prism's caps are held by one
+    # bubble each, its sides by bubbles that also touch each other, so the bubbles keeping
+    # their air press the two kinds to different distances
+    for alike in symmetry_classes(kind, normals):
+        assert distances[alike].max() / distances[alike].min() - 1.0 <= MAX_SPREAD
+
+
+def symmetry_classes(kind, normals):
+    """Index arrays of the walls whose faces are alike: a prism's sides and its caps."""
+    if not kind.endswith("prism"):
+        return [np.arange(len(normals))]
+    cap = np.abs(normals[:, 1]) > 0.5
+    return [np.flatnonzero(cap), np.flatnonzero(~cap)]
+
+
+def test_free_radius_formations_hold_every_face_at_one_distance():
+    """The thesis's spheres (volume: free-radius): all the walls at one distance."""
+    for kind in ("cube", "hexagonal-prism"):
+        normals, distances = settled_centre(kind, 0.0, "", volume="free-radius")
+        assert shape_error(kind, normals, distances)[2] <= MAX_SPREAD
 
 
 def test_centre_radius_can_differ_from_the_outer_bubbles():
     normals, distances = settled_centre("cube", 0.05, ", center_radius: 0.035")
     assert shape_error("cube", normals, distances)[0] == 0
     assert shape_error("cube", normals, distances)[1] <= MAX_ANGLE_DEG
-    # c = (r_c² - r_o² + d²) / 2d with d the rest length: a smaller centre has nearer walls
-    assert distances.mean() < 0.5 * 0.05
+    # c = (R_c² - R_o² + d²) / 2d with d the rest length: a smaller centre has nearer walls
+    _, equal = settled_centre("cube", 0.05)
+    assert distances.mean() < 0.8 * equal.mean()
 
 
 @pytest.mark.parametrize("kind, rule", [("cube", "overlap"), ("hexagonal-prism", "walls")])

@@ -11,24 +11,33 @@ from foamcli.sim.linear import ConjugateGradients
 from conftest import scene
 
 
-def test_two_bubbles_settle_at_plateau_distance():
+@pytest.mark.parametrize("volume", ["preserve", "free-radius"])
+def test_two_bubbles_settle_at_plateau_distance(volume):
+    """Plateau's rest length with the sphere radii: the thesis's free radii, or the radii
+    that keep each bubble's air (larger: each cell loses a cap to the other)."""
     r1, r2 = 0.05, 0.03
     tr = simulate(scene(f"""
-        simulation: {{steps: 500, gravity: false}}
+        simulation: {{steps: 500, gravity: false, volume: {volume}}}
         bubbles:
           - {{position: [0, 0, 0], radius: {r1}}}
           - {{position: [0.07, 0.01, 0], radius: {r2}}}
     """))
     d = np.linalg.norm(tr.positions[-1, 1] - tr.positions[-1, 0])
-    expected = np.sqrt(r1 ** 2 + r2 ** 2 - r1 * r2)
+    R1, R2 = tr.sphere_radii[-1]
+    expected = np.sqrt(R1 ** 2 + R2 ** 2 - R1 * R2)
     assert abs(d - expected) / expected < 1e-4
+    if volume == "free-radius":
+        assert (R1, R2) == (r1, r2)
+    else:
+        assert R1 > 1.01 * r1 and R2 > 1.05 * r2
 
 
+@pytest.mark.parametrize("volume", ["preserve", "free-radius"])
 @pytest.mark.parametrize("rule", ["walls", "overlap"])
-def test_three_equal_bubbles_end_as_equilateral_triangle(rule):
+def test_three_equal_bubbles_end_as_equilateral_triangle(rule, volume):
     r = 0.05
     tr = simulate(scene(f"""
-        simulation: {{steps: 600, gravity: false, contacts: {rule}}}
+        simulation: {{steps: 600, gravity: false, contacts: {rule}, volume: {volume}}}
         bubbles:
           - {{position: [0, 0, 0], radius: {r}}}
           - {{position: [0.065, 0, 0], radius: {r}}}
@@ -36,7 +45,12 @@ def test_three_equal_bubbles_end_as_equilateral_triangle(rule):
     """))
     p = tr.positions[-1]
     sides = [np.linalg.norm(p[a] - p[b]) for a, b in ((0, 1), (1, 2), (0, 2))]
-    np.testing.assert_allclose(sides, r, rtol=1e-4)
+    R = tr.sphere_radii[-1]
+    # a cell within volume.VOLUME_RTOL of its air takes no Newton step: radii to ~3e-5
+    np.testing.assert_allclose(R, R[0], rtol=1e-4)
+    np.testing.assert_allclose(sides, R[0], rtol=2e-4)
+    # the equal triple bubble of Surface Evolver: spheres of 1.1051 free radii (issue 17)
+    assert R[0] == pytest.approx(r if volume == "free-radius" else 1.1051 * r, rel=5e-4)
 
 
 def random_cluster(n, seed, squeeze=1.0):
@@ -227,7 +241,9 @@ def test_coincident_centres_are_pushed_apart_without_nan():
     """))
     assert np.all(np.isfinite(tr.positions))
     d = np.linalg.norm(tr.positions[-1, 1] - tr.positions[-1, 0])
-    assert abs(d - rest_length(0.05, 0.05)) < 1e-3 * 0.05
+    R = tr.sphere_radii[-1]
+    assert abs(d - rest_length(R[0], R[1])) < 1e-3 * 0.05
+    assert R[0] == pytest.approx(1.0583 * 0.05, rel=2e-3)     # and a double bubble it is
 
 
 def test_threaded_products_equal_the_matrix():

@@ -1,6 +1,7 @@
 """Scenes whose trajectories are kept as references (tests/references/trajectories.npz,
 made by tools/make_references.py): a Bubble Show, a foam relaxing, bubbles arriving, and
-a foam falling under the default gravity."""
+a foam falling under the default gravity, all with the thesis's spheres (volume:
+free-radius), whose trajectories stayed the same through volume preservation."""
 import os
 
 from foamcli import load_scene, load_scene_text, simulate
@@ -19,4 +20,5 @@ CASES = {
 def run_case(name: str):
     path, text, every = CASES[name]
     scene = load_scene(os.path.join(ROOT, path)) if path else load_scene_text(text, name)
+    scene.data["simulation"]["volume"] = "free-radius"
     return simulate(scene, every=every)

@@ -2,7 +2,8 @@
 
 Fixed test scenes are run to time T with each configuration; the error is the mean
 distance of the bubbles from a reference solution of the same model, in mean bubble
-radii. The reference is computed independently: scipy's Radau (implicit, order 5) at
+radii. The scenes keep their free radii (volume: free-radius): the reference integrates
+the ODE of fixed radii. The reference is computed independently: scipy's Radau (implicit, order 5) at
 rtol 1e-10 on the first-order system dp/dt = v, M dv/dt = f(p, v) with the exact sparse
 Jacobian. The scenes and end times are chosen so that the contact set does not change
 before T (a switching right-hand side would stall any high-order method); the reference
@@ -26,17 +27,17 @@ SCENES = {
     "cube-show": ("""
         name: settled cube Bubble Show, set ringing (the start is the settled formation
           with random velocities; see _start)
-        simulation: {stiffness: 40, gravity: [0, -9.78, 0]}
+        simulation: {stiffness: 40, gravity: [0, -9.78, 0], volume: free-radius}
         formations: [{kind: cube, interval: 0, frame: {stiffness: 40}}]
     """, 0.1),
     "foam-120": ("""
         name: 120-bubble foam
-        simulation: {stiffness: 40, gravity: false}
+        simulation: {stiffness: 40, gravity: false, volume: free-radius}
         foam: [{count: 120, radius: [0.03, 0.05], seed: 5}]
     """, 0.03),
     "stiff-two": ("""
         name: stiff two-bubble case (k_s h²/m ~ 700 at h = 0.01)
-        simulation: {stiffness: 5000, gravity: false}
+        simulation: {stiffness: 5000, gravity: false, volume: free-radius}
         bubbles:
           - {position: [0, 0, 0], radius: 0.05}
           - {position: [0.032, 0.004, 0], radius: 0.04}

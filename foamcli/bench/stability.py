@@ -50,7 +50,7 @@ def cluster(count: int, crowd: float, ratio: float, seed: int = 0):
 
 def make_model(pos, radii, k_s, h, **variant) -> Model:
     sim = defaults()["simulation"]
-    sim.update(dt=h, stiffness=k_s, gravity=False)
+    sim.update(dt=h, stiffness=k_s, gravity=False, volume="free-radius")
     for key, value in variant.items():
         sim[key] = value
     n = len(radii)

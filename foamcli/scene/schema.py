@@ -99,6 +99,10 @@ SCENE = _obj(
                                  choices=("none", "jacobi", "block-jacobi")),
         ),
         seed=Field("integer", "every random choice in the scene derives from it", 0, minimum=0),
+        volume=Field("enum", "preserve: each bubble keeps the air of its scene radius (its "
+                     "sphere radius grows in a cluster until its cell holds 4/3 π r³); "
+                     "free-radius: the thesis's spheres keep their scene radius",
+                     "preserve", choices=("preserve", "free-radius")),
     ),
     bubbles=Field("list", "explicit bubbles", [], item=_obj(
         "one bubble",

@@ -16,7 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..walls.faces import POWER_MIN_BUBBLES, adjacency, face_weights_in_parts, power_triples
+from ..walls.cells import Cells, FaceGeometry, cells
+from ..walls.faces import (POWER_MIN_BUBBLES, adjacency, face_geometry_in_parts,
+                           face_weights_in_parts, power_triples)
 from ..walls.triangulation import RegularTriangulation
 from .neighbours import NeighbourList
 from .springs import SpringSet
@@ -36,13 +38,16 @@ class _RingTriples:
 class ContactFinder:
     """Finds the spring pairs of one model at each step; counts its work."""
 
-    def __init__(self, radii: np.ndarray, rule: str = "walls"):
+    def __init__(self, radii: np.ndarray, rule: str = "walls", with_geometry: bool = False):
         if rule not in ("walls", "overlap"):
             raise ValueError(f"unknown contact rule {rule!r}")
         self.r = np.asarray(radii, dtype=float)
         self.rule = rule
+        self.with_geometry = with_geometry   # also keep each face's FaceGeometry (cells)
         self.neighbours = NeighbourList(self.r)
         self._vis_p = None           # each bubble's reference position (see springs)
+        self._vis_r = None           # ... and radius
+        self._geometry = None        # FaceGeometry of the pairs decided (with_geometry)
         self._vis_pairs = None       # the pairs decided, as keys i * n + j
         self._weights = None         # their face weights
         self._vis_source = None      # the overlap arrays they were decided for
@@ -58,36 +63,42 @@ class ContactFinder:
         i, j, _ = self.springs(p, alive)
         return i, j
 
-    def springs(self, p: np.ndarray, alive: np.ndarray):
-        """The spring pairs (i, j), i < j, and their weights (m,) in (0, 1] (face_weights).
+    def springs(self, p: np.ndarray, alive: np.ndarray, radii: np.ndarray | None = None):
+        """The spring pairs (i, j), i < j, and their weights (m,) in (0, 1] (face_weights),
+        for sphere radii ``radii`` (default: the finder's own).
 
-        Walls rule, incrementally. Walls are decided on reference positions: each bubble's
-        position when it was last looked at, renewed once it has moved more than
-        REUSE_DISTANCE x min radius from it. A pair is decided again when one of its
-        bubbles is renewed: i, j and those that could cut its wall (in a foam of many
-        bubbles the ring of its edge in the regular triangulation of the reference
+        Walls rule, incrementally. Walls are decided on reference positions and radii: each
+        bubble's when it was last looked at, renewed once it has moved, or its radius has
+        changed, more than REUSE_DISTANCE x min radius. A pair is decided again when one
+        of its bubbles is renewed: i, j and those that could cut its wall (in a foam of
+        many bubbles the ring of its edge in the regular triangulation of the reference
         positions, kept across steps, see triangulation.py, and so also when that ring
         changes; in a small one every bubble overlapping both). So every weight is exact
         for positions within that distance of the present ones, and a bubble that does
         not move that far costs nothing.
         """
-        pairs = self.neighbours.overlapping(p, alive)
+        r = self.r if radii is None else np.asarray(radii, dtype=float)
+        pairs = self.neighbours.overlapping(p, alive, r)
         i, j = pairs
-        if self.rule == "overlap" or len(i) == 0:
+        if len(i) == 0 or (self.rule == "overlap" and not self.with_geometry):
             return i, j, np.ones(len(i))
         n = len(self.r)
         # overlapping() hands back the very same arrays while the overlaps are unchanged
         key = self._vis_pairs if pairs is self._vis_source else i * n + j
         self._vis_source = pairs
         need = None                                     # the pairs decided again, if any
+        geometry = self._geometry
         if self._vis_pairs is None:
-            self._vis_p = p.copy()
-            triples, self._ring_sig = self._triples(p, alive, i, j, None, key)
-            weight = face_weights_in_parts(p, self.r, i, j, np.arange(len(i)), None, triples, "auto")
+            self._vis_p, self._vis_r = p.copy(), r.copy()
+            triples, self._ring_sig = self._triples(p, self._vis_r, alive, i, j, None, key)
+            weight, geometry = self._decide(p, self._vis_r, i, j, np.arange(len(i)), None, triples,
+                                            "auto")
             self.visibility_evaluations += 1
         else:
             tau = REUSE_DISTANCE * float(self.r.min())
             dirty = np.sum((p - self._vis_p) ** 2, axis=1) > tau * tau
+            if r is not self._vis_r:
+                dirty |= np.abs(r - self._vis_r) > tau
             old_key, old_weight, sig = self._vis_pairs, self._weights, self._ring_sig
             if key is old_key or np.array_equal(key, old_key):
                 weight, new = old_weight, np.zeros(len(key), bool)
@@ -96,6 +107,8 @@ class ContactFinder:
                 found = old_key[at] == key if len(old_key) else np.zeros(len(key), bool)
                 weight = np.where(found, old_weight[at] if len(old_key) else 0.0, 1.0)
                 sig = np.where(found[:, None], sig[at] if len(old_key) else np.nan, np.nan)
+                if geometry is not None:
+                    geometry = geometry.take(at) if len(old_key) else FaceGeometry.empty(len(key))
                 new = ~found
                 # both sorted: the old pairs not found among the new ones
                 back = np.minimum(np.searchsorted(key, old_key), len(key) - 1)
@@ -104,9 +117,10 @@ class ContactFinder:
                     dirty[ends] = True
             if dirty.any():
                 self._vis_p[dirty] = p[dirty]
-                ref = self._vis_p
+                self._vis_r[dirty] = r[dirty]
+                ref, ref_r = self._vis_p, self._vis_r
                 adj = None
-                triples, now = self._triples(ref, alive, i, j, np.flatnonzero(dirty), key)
+                triples, now = self._triples(ref, ref_r, alive, i, j, np.flatnonzero(dirty), key)
                 if triples is None:
                     adj = adjacency(i, j, n)
                     near_dirty = adj @ dirty.astype(np.int8) > 0
@@ -124,18 +138,55 @@ class ContactFinder:
                 need = np.flatnonzero(need)
                 if len(need):
                     weight = weight.copy()
-                    weight[need] = face_weights_in_parts(ref, self.r, i, j, need, adj, triples,
-                                                          "overlap" if triples is None else "auto")
+                    weight[need], fresh = self._decide(ref, ref_r, i, j, need, adj, triples,
+                                                       "overlap" if triples is None else "auto")
+                    if geometry is not None:
+                        geometry.put(need, fresh)
                     self.visibility_evaluations += 1
             self._ring_sig = sig
         if self._springs_of is None or key is not self._vis_pairs:
-            self._springs_of = SpringSet(self.r, i, j, weight)
+            self._springs_of = SpringSet(r, i, j, weight)
         elif weight is not self._weights:               # the same pairs, some weights new
             self._springs_of = self._springs_of.with_faces(weight, need)
-        self._vis_pairs, self._weights = key, weight
+        if not (self._springs_of.radii is r or np.array_equal(self._springs_of.radii, r)):
+            self._springs_of = self._springs_of.with_radii(r)
+        self._vis_pairs, self._weights, self._geometry = key, weight, geometry
+        if self.rule == "overlap":          # the walls were decided for the cells alone
+            return i, j, np.ones(len(i))
         return self._springs_of.at(p)
 
-    def _triples(self, ref, alive, i, j, moved, key):
+    def _decide(self, p, r, i, j, subset, adj, triples, third):
+        """(face weights, FaceGeometry or None) of pairs ``subset``."""
+        if not self.with_geometry:
+            return face_weights_in_parts(p, r, i, j, subset, adj, triples, third), None
+        return face_geometry_in_parts(p, r, i, j, subset, adj, triples, third)
+
+    def cells(self, radii: np.ndarray, alive: np.ndarray, p: np.ndarray | None = None,
+              p_next: np.ndarray | None = None) -> Cells:
+        """The cells at the last ``springs`` call's state, for sphere radii ``radii``: the
+        faces are those decided on the reference positions and radii, and the volumes are
+        carried from the reference radii to ``radii`` by the Jacobian (each within the
+        reuse distance of its reference). With positions ``p`` (that state's) and
+        ``p_next``, the volumes are carried on to p_next to first order: a wall moves with
+        its pair's distance d, by (1 - c/d) Δd from one centre and c/d Δd from the other.
+        Needs a finder made ``with_geometry``."""
+        n = len(self.r)
+        if self._vis_pairs is None:
+            return cells(radii, alive, np.zeros(0, int), np.zeros(0, int), FaceGeometry.empty(0))
+        key = self._vis_pairs
+        i, j = key // n, key % n
+        at_ref = cells(self._vis_r, alive, i, j, self._geometry)
+        at_ref.volume = at_ref.volume + (at_ref.jacobian @ (radii ** 2 - self._vis_r ** 2)) * alive
+        if p_next is not None:
+            g = self._geometry
+            grow = g.area * (np.linalg.norm(p_next[j] - p_next[i], axis=1)
+                             - np.linalg.norm(p[j] - p[i], axis=1))
+            share = np.clip(g.h_i / np.maximum(g.d, 1e-300), 0.0, 1.0)
+            at_ref.volume = at_ref.volume + (np.bincount(i, grow * (1.0 - share), n)
+                                             + np.bincount(j, grow * share, n)) * alive
+        return at_ref
+
+    def _triples(self, ref, ref_r, alive, i, j, moved, key):
         """(power_triples for all the pairs at the reference positions, their rings'
         signatures (m, 3)) from the triangulation kept across steps (``moved``: the
         bubbles renewed since it was last made regular, None: any); (None, NaN rows) for
@@ -146,13 +197,13 @@ class ContactFinder:
         bubble: exact in floats, whatever the order, so equal rings give equal rows."""
         if len(self.r) >= POWER_MIN_BUBBLES:
             if self._triangulation is None:
-                self._triangulation = RegularTriangulation(self.r)
-            if self._triangulation.update(ref, np.flatnonzero(alive), moved):
+                self._triangulation = RegularTriangulation(ref_r)
+            if self._triangulation.update(ref, np.flatnonzero(alive), moved, ref_r):
                 rings = self._triangulation.rings()
                 cached = self._triples_of
                 if (cached is None or cached.rings is not rings
                         or not (cached.key is key or np.array_equal(cached.key, key))):
-                    triples = power_triples(ref, self.r, i, j, rings=rings)
+                    triples = power_triples(ref, ref_r, i, j, rings=rings)
                     cached = _RingTriples(rings, key, triples, self._signature(triples, len(i)))
                     self._triples_of = cached
                 return cached.triples, cached.signature

@@ -78,6 +78,31 @@ def grow_foam(count: int, r_min: float, r_max: float, center, rng: np.random.Gen
     return pos[order] + np.asarray(center, dtype=float), radii[order]
 
 
+def inflate(p: np.ndarray, r: np.ndarray):
+    """A grown foam spread to the density at which its bubbles hold their air (volume:
+    preserve): (positions (n, 3), sphere radii (n,)), both the grown ones scaled by
+    beta about the foam's centre, where beta³ = Σ 4/3 π r³ / Σ V_cell (the cells of the
+    grown foam at its free radii). Grown at the thesis's rest lengths, a dense foam's cells
+    hold a fraction of their air; started like that, the sphere radii would leap and the
+    springs throw the foam apart. The scaled foam holds its air on the whole; the solver
+    then finds each bubble's own radius."""
+    from ..walls.cells import cells
+    from ..walls.faces import face_geometry
+    if len(r) < 2:
+        return p, r
+    pairs = cKDTree(p).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    keep = np.linalg.norm(p[j] - p[i], axis=1) < r[i] + r[j]
+    i, j = i[keep], j[keep]
+    order = np.argsort(i * len(r) + j)
+    i, j = i[order], j[order]
+    _, geometry = face_geometry(p, r, i, j)
+    held = cells(r, np.ones(len(r), bool), i, j, geometry).volume.sum()
+    beta = float(np.cbrt(np.sum(4.0 / 3.0 * np.pi * r ** 3) / held)) if held > 0 else 1.0
+    centre = p.mean(axis=0)
+    return centre + (p - centre) * beta, r * beta
+
+
 def spatial_order(p: np.ndarray, bits: int = _ORDER_BITS) -> np.ndarray:
     """The permutation (n,) that numbers points (n, 3) along a Z-order (Morton) curve of
     their bounding box: points near each other mostly get numbers near each other, so

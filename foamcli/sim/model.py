@@ -11,7 +11,7 @@ import numpy as np
 
 from .forces import rest_length
 from .formations import formation_normals
-from .foam import grow_foam
+from .foam import grow_foam, inflate
 
 AIR_DENSITY = 1.2          # kg/m³ at room temperature
 FILM_DENSITY = 1000.0      # kg/m³, soapy water
@@ -47,14 +47,16 @@ class Params:
     rtol: float = 1e-6
     max_iter: int = 500
     preconditioner: str = "jacobi"
+    volume: str = "free-radius"    # preserve | free-radius (the scene's default: preserve)
 
 
 @dataclass
 class Model:
     """What does not change during a run. Arrays are (n,) or (n, 3), SI units.
 
-    ``radii`` are the bubbles' free radii (their air, V = 4/3 π r³), which are also the
-    sphere radii used for contacts and drawing.
+    ``radii`` are the bubbles' free radii: their air, V0 = 4/3 π r³. The sphere radii
+    used for contacts and drawing are the State's (equal to these under
+    ``volume: free-radius``).
     """
     radii: np.ndarray
     masses: np.ndarray
@@ -68,6 +70,11 @@ class Model:
     anchor_point: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     anchor_k: np.ndarray = field(default_factory=lambda: np.zeros(0))
     anchor_release: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # where each slot is: at the formation's centre + normal x rest length(centre, bubble)
+    anchor_origin: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    anchor_normal: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    anchor_centre: np.ndarray = field(default_factory=lambda: np.zeros(0, int))   # the centre bubble
+    sphere_radii0: np.ndarray | None = None   # the sphere radii at t = 0 (None: the free radii)
     name: str = "untitled"
 
     @property
@@ -81,15 +88,18 @@ class Model:
 
 @dataclass
 class State:
-    """Time-varying data: positions, velocities (n, 3) and who has entered the scene."""
+    """Time-varying data: positions, velocities (n, 3), who has entered the scene, and the
+    sphere radii (n,), m (None: the free radii)."""
     p: np.ndarray
     v: np.ndarray
     alive: np.ndarray
     t: float = 0.0
     step: int = 0
+    radii: np.ndarray | None = None
 
     def copy(self) -> "State":
-        return State(self.p.copy(), self.v.copy(), self.alive.copy(), self.t, self.step)
+        return State(self.p.copy(), self.v.copy(), self.alive.copy(), self.t, self.step,
+                     None if self.radii is None else self.radii.copy())
 
 
 def params_from_scene(sim: dict) -> Params:
@@ -101,6 +111,7 @@ def params_from_scene(sim: dict) -> Params:
         integrator=sim["integrator"], jacobian=sim["jacobian"], contacts=sim["contacts"],
         solver=sim["solver"]["method"], rtol=sim["solver"]["rtol"],
         max_iter=sim["solver"]["max_iter"], preconditioner=sim["solver"]["preconditioner"],
+        volume=sim["volume"],
     )
 
 
@@ -110,7 +121,8 @@ def build_model(scene) -> Model:
     sim = data["simulation"]
     params = params_from_scene(sim)
     pos, vel, rad, mass, smoky, spawn = [], [], [], [], [], []
-    anchors = []    # (index, point, k, release)
+    sphere = []     # (index, sphere radii) of inflated foams
+    anchors = []    # (index, point, k, release, origin, normal, centre index)
 
     def add(p, r, v=(0.0, 0.0, 0.0), m=None, s=False, t=0.0):
         pos.append(np.asarray(p, float)); vel.append(np.asarray(v, float)); rad.append(float(r))
@@ -132,11 +144,12 @@ def build_model(scene) -> Model:
         k_frame = f["frame"]["stiffness"]
         k_frame = FRAME_STIFFNESS_FACTOR * sim["stiffness"] if k_frame is None else k_frame
         release = np.inf if f["frame"]["release"] is None else f["frame"]["release"]
+        centre_index = len(pos) + len(slots)
         for j, slot in enumerate(slots):
             start = slot + f["jitter"] * r_out * rng.uniform(-1.0, 1.0, 3)
             i = add(start, r_out, t=f["start"] + j * f["interval"])
             if k_frame > 0:
-                anchors.append((i, slot, k_frame, release))
+                anchors.append((i, slot, k_frame, release, center, normals[j], centre_index))
         start = center + f["jitter"] * r_out * rng.uniform(-1.0, 1.0, 3)
         add(start, r_in, s=f["smoky"], t=f["start"] + len(slots) * f["interval"])
 
@@ -144,6 +157,9 @@ def build_model(scene) -> Model:
         fseed = f["seed"] if f["seed"] is not None else [seed, 2, fi]
         p, r = grow_foam(f["count"], f["radius"][0], f["radius"][1], f["center"],
                          np.random.default_rng(fseed))
+        if params.volume == "preserve":
+            p, spheres = inflate(p, r)
+            sphere.append((len(pos), spheres))
         for x, rr in zip(p, r):
             add(x, rr, t=f["spawn"])
 
@@ -153,13 +169,23 @@ def build_model(scene) -> Model:
         spawn=np.array(spawn), p0=np.array(pos).reshape(n, 3), v0=np.array(vel).reshape(n, 3),
         params=params, name=data["name"],
     )
+    if sphere:
+        model.sphere_radii0 = model.radii.copy()
+        for start, spheres in sphere:
+            model.sphere_radii0[start:start + len(spheres)] = spheres
     if anchors:
         model.anchor_index = np.array([a[0] for a in anchors], int)
         model.anchor_point = np.array([a[1] for a in anchors], float)
         model.anchor_k = np.array([a[2] for a in anchors], float)
         model.anchor_release = np.array([a[3] for a in anchors], float)
+        model.anchor_origin = np.array([a[4] for a in anchors], float)
+        model.anchor_normal = np.array([a[5] for a in anchors], float)
+        model.anchor_centre = np.array([a[6] for a in anchors], int)
     return model
 
 
 def initial_state(model: Model) -> State:
-    return State(model.p0.copy(), model.v0.copy(), model.alive_at(0.0), 0.0, 0)
+    """The state at t = 0; its sphere radii are the free radii (a solver that preserves
+    volume finds the right ones before its first step)."""
+    radii = model.radii if model.sphere_radii0 is None else model.sphere_radii0
+    return State(model.p0.copy(), model.v0.copy(), model.alive_at(0.0), 0.0, 0, radii.copy())

@@ -22,69 +22,74 @@ class _OverlapPass:
     """The last full pass over the candidates (NeighbourList.overlapping)."""
     candidates: tuple            # the candidate arrays it was made for
     p: np.ndarray                # positions it was made at
+    r: np.ndarray                # radii it was made with
     keep: np.ndarray             # (c,) bool: overlapping now
     near: np.ndarray             # candidates within the margin of touching, nearest first
     slack: np.ndarray            # their |gap| then
-    touch2: np.ndarray           # their (r_i + r_j)²
     pairs: tuple                 # the overlapping pairs (i, j)
 
 
 class NeighbourList:
-    """The overlapping pairs of one model's bubbles, kept across steps; counts its work."""
+    """The overlapping pairs of one model's bubbles, kept across steps; counts its work.
+
+    Radii may change from call to call (sphere radii that keep each bubble's air): a
+    bubble's drift is how far it moved plus how much its radius grew, since a reference."""
 
     def __init__(self, radii: np.ndarray):
         self.r = np.asarray(radii, dtype=float)
         self.skin = SKIN * float(self.r.max()) if len(self.r) else 0.0
         self._list_p = None          # each bubble's position when its pairs were last listed
+        self._list_r = None          # ... and its radius
         self._list_alive = None
         self._cand = (np.zeros(0, int), np.zeros(0, int))
         self._overlap = None         # the last full overlap pass (see overlapping)
         self.list_builds = 0         # whole lists made
         self.relists = 0             # lists with some bubbles' pairs made again
 
-    def candidates(self, p: np.ndarray, alive: np.ndarray):
+    def candidates(self, p: np.ndarray, alive: np.ndarray, radii: np.ndarray | None = None):
         """Candidate pairs (i < j) of alive bubbles within r_i + r_j + skin, sorted.
 
-        Each bubble has its own reference, its position when its pairs were last listed.
-        A bubble that has moved a third of the skin from it has its pairs listed again
-        (all of them, from a fresh tree); once a pair is listed, the end listed later has
-        moved less than skin/3 since, the other less than 2 skin/3 (skin/3 before, skin/3
-        after), so no pair left out can overlap yet. So a few fast bubbles in a large foam
-        cost their own pairs, not a new list; where many move,
-        or bubbles spawn, the whole list is made again."""
+        Each bubble has its own reference, its position and radius when its pairs were
+        last listed. A bubble that has drifted a third of the skin from it has its pairs
+        listed again (all of them, from a fresh tree); once a pair is listed, the end
+        listed later has drifted less than skin/3 since, the other less than 2 skin/3
+        (skin/3 before, skin/3 after), so no pair left out can overlap yet. So a few fast
+        bubbles in a large foam cost their own pairs, not a new list; where many move, or
+        bubbles spawn, the whole list is made again."""
+        r = self.r if radii is None else np.asarray(radii, dtype=float)
         if self._list_p is None or not np.array_equal(alive, self._list_alive):
             fast = None
         else:
-            moved2 = np.sum((p - self._list_p) ** 2, axis=1)
-            fast = np.flatnonzero(alive & (moved2 > (self.skin / 3.0) ** 2))
+            drift2 = _drift2(p, self._list_p, r, self._list_r, grown_only=True)
+            fast = np.flatnonzero(alive & (drift2 > (self.skin / 3.0) ** 2))
             if len(fast) == 0:
                 return self._cand
             if len(fast) > RELIST_FRACTION * np.count_nonzero(alive):
                 fast = None
         idx = np.flatnonzero(alive)
-        reach = 2.0 * float(self.r[idx].max()) + self.skin if len(idx) else 0.0
+        reach = 2.0 * float(r[idx].max()) + self.skin if len(idx) else 0.0
         if fast is None:
             if len(idx) < 2:
                 pairs = np.zeros((0, 2), int)
             else:
                 pairs = idx[cKDTree(p[idx]).query_pairs(reach, output_type="ndarray")]
-            self._cand = _within_reach(p, self.r, pairs[:, 0], pairs[:, 1], self.skin)
-            self._list_p, self._list_alive = p.copy(), alive.copy()
+            self._cand = _within_reach(p, r, pairs[:, 0], pairs[:, 1], self.skin)
+            self._list_p, self._list_r, self._list_alive = p.copy(), r.copy(), alive.copy()
             self.list_builds += 1
         else:
-            self._cand = self._relist(p, idx, fast, reach)
-            self._list_p[fast] = p[fast]
+            self._cand = self._relist(p, r, idx, fast, reach)
+            self._list_p[fast], self._list_r[fast] = p[fast], r[fast]
             self.relists += 1
         return self._cand
 
-    def _relist(self, p, idx, fast, reach):
+    def _relist(self, p, r, idx, fast, reach):
         """The candidate pairs with the pairs of bubbles ``fast`` listed again at p."""
-        n = len(self.r)
+        n = len(r)
         near = cKDTree(p[fast]).sparse_distance_matrix(cKDTree(p[idx]), reach, output_type="ndarray")
         a, b = fast[near["i"]], idx[near["j"]]
         a, b = np.minimum(a, b), np.maximum(a, b)
         keep = a != b
-        i, j = _within_reach(p, self.r, a[keep], b[keep], self.skin)
+        i, j = _within_reach(p, r, a[keep], b[keep], self.skin)
         fresh = np.unique(i * n + j)                    # a pair of two fast bubbles comes twice
         i, j = self._cand
         is_fast = np.zeros(n, bool)
@@ -94,35 +99,49 @@ class NeighbourList:
         key.sort(kind="stable")
         return key // n, key % n
 
-    def overlapping(self, p: np.ndarray, alive: np.ndarray):
+    def overlapping(self, p: np.ndarray, alive: np.ndarray, radii: np.ndarray | None = None):
         """Pairs (i < j) of alive bubbles with |p_j - p_i| < r_i + r_j, sorted.
 
         Exact every call, but cheap while a foam rests: after a full pass, only candidates
-        within OVERLAP_MARGIN of touching can change until some bubble has moved half of
-        it, and of those only the ones whose gap was under twice the farthest move since.
+        within OVERLAP_MARGIN of touching can change until some bubble has drifted half of
+        it, and of those only the ones whose gap was under twice the farthest drift since.
         """
-        i, j = self.candidates(p, alive)
-        margin = OVERLAP_MARGIN * float(self.r.min()) if len(self.r) else 0.0
+        r = self.r if radii is None else np.asarray(radii, dtype=float)
+        i, j = self.candidates(p, alive, r)
+        margin = OVERLAP_MARGIN * float(r.min()) if len(r) else 0.0
         ov = self._overlap
-        moved2 = (np.max(np.sum((p - ov.p) ** 2, axis=1), initial=0.0)
+        drift2 = (np.max(_drift2(p, ov.p, r, ov.r), initial=0.0)
                   if ov is not None and ov.candidates is self._cand else np.inf)
-        if moved2 > (0.5 * margin) ** 2:
-            touch = self.r[i] + self.r[j]
+        if drift2 > (0.5 * margin) ** 2:
+            touch = r[i] + r[j]
             gap = np.sqrt(_squared_distances(p, i, j)) - touch
             keep = gap < 0.0
             near = np.flatnonzero(np.abs(gap) < margin)
             near = near[np.argsort(np.abs(gap[near]))]           # nearest to touching first
-            self._overlap = _OverlapPass(self._cand, p.copy(), keep, near, np.abs(gap[near]),
-                                         touch[near] ** 2, (i[keep], j[keep]))
+            self._overlap = _OverlapPass(self._cand, p.copy(), r.copy(), keep, near,
+                                         np.abs(gap[near]), (i[keep], j[keep]))
             return self._overlap.pairs
-        # a gap changes by at most the two ends' moves
-        k = int(np.searchsorted(ov.slack, 2.0 * np.sqrt(moved2), side="right"))
+        # a gap changes by at most the two ends' drifts
+        k = int(np.searchsorted(ov.slack, 2.0 * np.sqrt(drift2), side="right"))
         near = ov.near[:k]
-        now = np.sum((p[j[near]] - p[i[near]]) ** 2, axis=1) < ov.touch2[:k]
+        now = np.sum((p[j[near]] - p[i[near]]) ** 2, axis=1) < (r[i[near]] + r[j[near]]) ** 2
         if not np.array_equal(now, ov.keep[near]):
             ov.keep[near] = now
             ov.pairs = (i[ov.keep], j[ov.keep])
         return ov.pairs
+
+
+def _drift2(p, p_ref, r, r_ref, grown_only: bool = False) -> np.ndarray:
+    """Each bubble's squared drift from its reference: how far it moved plus how much its
+    radius changed (grew, with ``grown_only``), (n,)."""
+    moved2 = np.sum((p - p_ref) ** 2, axis=1)
+    change = r - r_ref
+    if grown_only:
+        change = np.maximum(change, 0.0)
+    if not change.any():                  # radii that stay: the move alone
+        return moved2
+    return (np.sqrt(moved2) + np.abs(change)) ** 2
+
 
 def _squared_distances(p, i, j):
     """|p_j - p_i|², (m,), one coordinate at a time (no (m, 3) temporaries, which cost

@@ -14,7 +14,7 @@ from .trajectory import Trajectory
 def iter_states(model: Model, solver: FoamSolver | None = None) -> Iterator[State]:
     """Yield the state at step 0, 1, ..., params.steps (raises SimulationError)."""
     solver = solver or FoamSolver(model)
-    state = initial_state(model)
+    state = solver.start(initial_state(model))
     yield state
     for _ in range(model.params.steps):
         state = solver.step(state)
@@ -55,4 +55,6 @@ def _package(model: Model, records: list[State], complete: bool = True, message:
         velocities=np.array([s.v for s in records]).reshape(f, n, 3),
         radii=model.radii.copy(), masses=model.masses.copy(), smoky=model.smoky.copy(),
         alive=np.array([s.alive for s in records], dtype=bool).reshape(f, n),
+        sphere_radii=np.array([model.radii if s.radii is None else s.radii
+                               for s in records], dtype=np.float64).reshape(f, n),
         complete=complete, message=message)

@@ -20,9 +20,11 @@ from .integrators import integrator
 from .linear import PastSolutions, linear_solver
 from .model import Model, State
 from .system import BlockAssembler
+from .volume import VolumeSolver
 
 RUNAWAY = 100.0     # a bubble that moves this many radii in one step has diverged
 JACOBIANS = ("clamped", "exact")
+VOLUMES = ("preserve", "free-radius")
 
 
 @dataclass
@@ -56,10 +58,16 @@ class FoamSolver:
         prm = model.params
         if prm.jacobian not in JACOBIANS:
             raise ValueError(f"unknown jacobian {prm.jacobian!r}")
+        if prm.volume not in VOLUMES:
+            raise ValueError(f"unknown volume rule {prm.volume!r}")
         self.method = integrator(prm.integrator)     # the strategy, chosen once
         self.clamped = prm.jacobian == "clamped"
         self.linear = linear_solver(prm)
-        self.finder = ContactFinder(model.radii, prm.contacts)
+        # volume: preserve finds each state's sphere radii (volume.py) from the cells,
+        # whose faces the finder measures as it decides them
+        self.volumes = VolumeSolver(model.radii) if prm.volume == "preserve" else None
+        self._started = False
+        self.finder = ContactFinder(model.radii, prm.contacts, with_geometry=self.volumes is not None)
         self.assembler = BlockAssembler()
         self.past = PastSolutions()   # CG's starting guesses
         self.steps = 0
@@ -77,6 +85,16 @@ class FoamSolver:
             self._scratch = np.empty((m, 3, 3))
         return self._scratch
 
+    def radii(self, state: State) -> np.ndarray:
+        """The sphere radii of ``state`` (n,), m: the free radii under free-radius."""
+        return self.model.radii if self.volumes is None or state.radii is None else state.radii
+
+    def _rest(self, i, j, radii) -> np.ndarray:
+        """Plateau rest lengths of the springs (5.2) at these sphere radii."""
+        if self.volumes is None:
+            return self._pair_terms(i, j).rest          # the free radii: kept with the pairs
+        return rest_length(radii[i], radii[j])
+
     def _pair_terms(self, i: np.ndarray, j: np.ndarray) -> PairTerms:
         cached = self._terms
         if cached is not None and cached.i is i and cached.j is j:
@@ -90,20 +108,27 @@ class FoamSolver:
         return self._terms
 
     # -- forces ----------------------------------------------------------------------
-    def active_anchors(self, alive: np.ndarray, t: float):
+    def active_anchors(self, alive: np.ndarray, t: float, radii: np.ndarray | None = None):
+        """The frame springs holding now: (bubbles, their slots (k, 3), stiffness). With
+        sphere radii that keep the air, the slots move out with them: each at the
+        formation's centre + its face normal x the rest length to the centre bubble."""
         m = self.model
         on = alive[m.anchor_index] & (t < m.anchor_release)
-        return m.anchor_index[on], m.anchor_point[on], m.anchor_k[on]
+        if self.volumes is None or radii is None:
+            return m.anchor_index[on], m.anchor_point[on], m.anchor_k[on]
+        idx, centre = m.anchor_index[on], m.anchor_centre[on]
+        slots = m.anchor_origin[on] + m.anchor_normal[on] * rest_length(radii[centre], radii[idx])[:, None]
+        return idx, slots, m.anchor_k[on]
 
     def energy(self, state: State) -> float:
         """Kinetic + spring + gravity + frame energy, J, of the alive bubbles."""
         m, prm = self.model, self.model.params
-        alive = state.alive
-        i, j, w = self.finder.springs(state.p, alive)
+        alive, radii = state.alive, self.radii(state)
+        i, j, w = self.finder.springs(state.p, alive, radii)
         e = 0.5 * float(np.sum(m.masses[alive] * np.sum(state.v[alive] ** 2, axis=1)))
-        e += Springs(state.p, m.radii, i, j, w).energy(prm.stiffness)
+        e += Springs(state.p, radii, i, j, w).energy(prm.stiffness)
         e -= float(np.sum(m.masses[alive] * (state.p[alive] @ prm.gravity)))
-        idx, pt, k = self.active_anchors(alive, state.t)
+        idx, pt, k = self.active_anchors(alive, state.t, radii)
         e += 0.5 * float(np.sum(k * np.sum((state.p[idx] - pt) ** 2, axis=1)))
         return e
 
@@ -111,10 +136,11 @@ class FoamSolver:
         """Contacts and the non-damping forces at ``state``: ((i, j), springs, f (n, 3))."""
         m, prm = self.model, self.model.params
         n = m.n
-        i, j, w = self.finder.springs(state.p, alive)
+        radii = self.radii(state)
+        i, j, w = self.finder.springs(state.p, alive, radii)
         self.pairs = (i, j)
-        springs = Springs(state.p, m.radii, i, j, w, rest=self._pair_terms(i, j).rest)
-        a_idx, a_pt, a_k = self.active_anchors(alive, state.t)
+        springs = Springs(state.p, radii, i, j, w, rest=self._rest(i, j, radii))
+        a_idx, a_pt, a_k = self.active_anchors(alive, state.t, radii)
         f = springs.forces(prm.stiffness, n) + anchor_forces(state.p, a_idx, a_pt, a_k, n)
         f += m.masses[:, None] * prm.gravity[None, :]
         return (i, j), springs, f * alive[:, None]
@@ -171,10 +197,38 @@ class FoamSolver:
                                   state.step, state.t, [int(b) for b in worst])
         return x
 
+    # -- sphere radii that keep the air -------------------------------------------------
+    def start(self, state: State) -> State:
+        """``state`` with the sphere radii that give every cell its air (volume: preserve),
+        before the first step; unchanged under free-radius."""
+        self._started = True
+        if self.volumes is None:
+            return state
+        alive = self.model.alive_at(state.t)
+        self.finder.springs(state.p, alive, self.radii(state))
+        radii = self._solve_volumes(state, alive)
+        return State(state.p, state.v, state.alive, state.t, state.step, radii)
+
+    def _solve_volumes(self, state: State, alive: np.ndarray, p_next=None) -> np.ndarray:
+        """The sphere radii for the state after ``state``, from its cells (whose faces the
+        finder decided last) carried on to the positions ``p_next`` the step reaches; at
+        the start (no p_next), for ``state`` itself (volume.py)."""
+        radii = self.radii(state)
+        if p_next is None:
+            def cells_at(r):
+                if r is not radii:                      # faces decided again for new radii
+                    self.finder.springs(state.p, alive, r)
+                return self.finder.cells(r, alive)
+            return self.volumes.start(radii, cells_at, alive, state)
+        cells = self.finder.cells(radii, alive, state.p, p_next)
+        return self.volumes.step(radii, cells, alive, self.model.params.dt, state)
+
     # -- the step --------------------------------------------------------------------
     def step(self, state: State) -> State:
         """The state one step of dt later; raises SimulationError on divergence."""
         m, h = self.model, self.model.params.dt
+        if self.volumes is not None and not self._started:
+            state = self.start(state)                   # the radii of the start, if not yet
         alive = m.alive_at(state.t)
         self.last = StepReport(0, 0, 0.0)
         try:
@@ -190,8 +244,10 @@ class FoamSolver:
         self._check(state, p_new, v_new)
         self.steps += 1
         self.last.contacts = len(self.pairs[0])
+        # the radii for the next state, from this one's cells (one step behind the motion)
+        radii = self._solve_volumes(state, alive, p_new) if self.volumes is not None else state.radii
         t_new = (state.step + 1) * h
-        return State(p_new, v_new, m.alive_at(t_new), t_new, state.step + 1)
+        return State(p_new, v_new, m.alive_at(t_new), t_new, state.step + 1, radii)
 
     def _suspects(self, state: State) -> list[int]:
         """The bubbles most likely behind a fault: non-finite ones, else the fastest."""

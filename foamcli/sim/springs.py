@@ -29,6 +29,7 @@ class SpringSet:
 
     def __init__(self, r, i, j, face):
         self.i, self.j, self.face = i, j, face
+        self.radii = r
         self.rest = rest_length(r[i], r[j])
         self.soft = np.flatnonzero(face < 1.0)                 # where squeezing can add
         self.margin = OVERLAP_MARGIN * float(r.min())
@@ -43,6 +44,7 @@ class SpringSet:
         every soft pair again."""
         new = SpringSet.__new__(SpringSet)
         new.i, new.j, new.face, new.rest, new.margin = self.i, self.j, face, self.rest, self.margin
+        new.radii = self.radii
         soft = face < 1.0
         new.soft = np.flatnonzero(soft)
         new._near_p = None
@@ -65,6 +67,22 @@ class SpringSet:
             new._faces, new._face_pairs = self._faces, self._face_pairs
             if self._extra is not None:
                 new._extra, new._idx, new._pairs = self._extra, self._idx, self._pairs
+        return new
+
+    def with_radii(self, r):
+        """This set for sphere radii r (its rest lengths), the same springs: the pair
+        arrays are kept; the near scan starts again."""
+        new = SpringSet.__new__(SpringSet)
+        new.i, new.j, new.face, new.soft = self.i, self.j, self.face, self.soft
+        new.radii = r
+        new.rest = rest_length(r[self.i], r[self.j])
+        new.margin = OVERLAP_MARGIN * float(r.min())
+        new._near_p = None
+        new._faces, new._faces_only, new._extra = self._faces, self._faces_only, self._extra
+        if self._faces is not None:
+            new._face_pairs = self._face_pairs
+        if self._extra is not None:
+            new._idx, new._pairs = self._idx, self._pairs
         return new
 
     def _near(self, p):

@@ -10,7 +10,12 @@ F records of N bubbles, every bubble of the scene in its fixed order:
     masses      (N,)       float64  kg
     smoky       (N,)       bool
     alive       (F, N)     bool     whether bubble i has entered the scene at record f
+    sphere_radii (F, N)    float64  each record's sphere radii, m: with volume: preserve they
+                                    grow in a cluster until every cell holds 4/3 π radii³;
+                                    equal to radii under free-radius
     complete    ()         bool     False when a numerical fault stopped the run (message)
+
+A file without sphere_radii (from before volume preservation) reads as radii throughout.
 """
 from __future__ import annotations
 
@@ -38,8 +43,13 @@ class Trajectory:
     masses: np.ndarray       # (N,) kg
     smoky: np.ndarray        # (N,) bool
     alive: np.ndarray        # (F, N) bool
+    sphere_radii: np.ndarray | None = None   # (F, N) m; None: radii throughout
     complete: bool = True    # False when the run stopped early (see message)
     message: str = ""
+
+    def __post_init__(self):
+        if self.sphere_radii is None:
+            self.sphere_radii = np.broadcast_to(self.radii, self.positions.shape[:2]).copy()
 
     @property
     def frames(self) -> int:
@@ -55,6 +65,7 @@ class Trajectory:
                     velocities=self.velocities.astype(np.float64),
                     radii=self.radii.astype(np.float64), masses=self.masses.astype(np.float64),
                     smoky=self.smoky.astype(bool), alive=self.alive.astype(bool),
+                    sphere_radii=self.sphere_radii.astype(np.float64),
                     complete=np.array(self.complete), message=np.array(self.message))
                 fh.flush()
                 os.fsync(fh.fileno())
@@ -82,7 +93,11 @@ class Trajectory:
                 or arrays["alive"].shape != (f, n) or len(arrays["t"]) != f \
                 or len(arrays["radii"]) != n:
             raise SceneError("trajectory arrays disagree in shape", path)
+        sphere = arrays.get("sphere_radii")
+        if sphere is not None and (sphere.shape != (f, n) or sphere.dtype.kind != "f"):
+            raise SceneError(f"expected a ({f}, {n}) float array, got {sphere.shape} {sphere.dtype}",
+                             path, key="sphere_radii")
         return cls(arrays["t"], arrays["step"], arrays["positions"], arrays["velocities"],
-                   arrays["radii"], arrays["masses"], arrays["smoky"], arrays["alive"],
+                   arrays["radii"], arrays["masses"], arrays["smoky"], arrays["alive"], sphere,
                    bool(arrays.get("complete", np.array(True))),
                    str(arrays.get("message", np.array(""))))

@@ -6,6 +6,8 @@ G (b, w, 2) unit normals, S (b, w) offsets, rho (b,), padded with S = inf.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 CHUNK = 4096                 # disks per vectorised batch
@@ -66,14 +68,14 @@ def _covered_angle(start: np.ndarray, width: np.ndarray) -> np.ndarray:
     return np.minimum(np.sum(np.maximum(hi - np.maximum(lo, before), 0.0), axis=1), 2.0 * np.pi)
 
 
-def face_fraction(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: np.ndarray) -> np.ndarray:
-    """Area of {|y| <= rho} ∩ {G_l·y <= S_l for all l} over the disk's area, (b,).
+def boundary(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: np.ndarray) -> "Boundary":
+    """The boundary of {|y| <= rho} ∩ {G_l·y <= S_l for all l}: each line's piece on it
+    and what is left of the circle. G, S as in disk_meets_halfplanes.
 
-    Green's theorem on the region's boundary, A = ½ ∮ y·n ds: a piece of line l (where
-    y·n = S_l) adds ½ S_l × its length, an arc of the circle ½ rho² × its angle. Line l's
-    piece is its chord clipped by the other lines (1-d intervals); the arcs are the
-    circle less the union of the caps the lines cut off. G, S as in disk_meets_halfplanes.
-    """
+    Line l's piece is its chord clipped by the other lines (1-d intervals), at parameters
+    [lo, hi] along the line's direction (G_l turned a quarter left), the region on its
+    left; the arcs are the circle less the union of the caps the lines cut off (measured
+    as a union of intervals: no tolerance decides which crossings count)."""
     b, w, _ = G.shape
     S = np.where(np.isfinite(S), S, 4.0 * rho[:, None])
     along = np.stack([-G[..., 1], G[..., 0]], -1)                   # direction of each line
@@ -87,16 +89,100 @@ def face_fraction(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: np.ndarray
     bound = e / np.where(up | down, c, 1.0)
     hi = np.minimum(half, np.where(up, bound, np.inf).min(axis=2))
     lo = np.maximum(-half, np.where(down, bound, -np.inf).max(axis=2))
-    parallel_out = (other & ~up & ~down & (e < -tol[:, None, None])).any(axis=2)
+    parallel = other & ~up & ~down
+    parallel_out = (parallel & (e < -tol[:, None, None])).any(axis=2)
+    # a line given twice (the same wall of two third bubbles, as in a symmetric formation
+    # where four cells meet along one line) bounds the region once: the later copy goes
+    same = parallel & (np.abs(e) <= tol[:, None, None]) & (_dots(G, G) > 0.0) \
+        & (np.arange(w)[None, None, :] < np.arange(w)[None, :, None])
     crosses = np.abs(S) < rho[:, None]
-    length = np.where(crosses & ~parallel_out, np.maximum(hi - lo, 0.0), 0.0)
-    area = 0.5 * np.sum(S * length, axis=1)
-    # the arcs: what the caps leave of the circle, line l's cap spanning phi_l ± alpha_l
-    # (measured as a union of intervals: no tolerance decides which crossings count)
+    on = crosses & ~parallel_out & ~same.any(axis=2) & (hi > lo)
+    # line l's cap spans phi_l ± alpha_l of the circle
     phi = np.arctan2(G[..., 1], G[..., 0])
     alpha = np.arccos(np.clip(S / rho[:, None], -1.0, 1.0))
-    theta = 2.0 * np.pi - _covered_angle(phi - alpha, 2.0 * alpha)
-    return np.clip((area + 0.5 * rho ** 2 * theta) / (np.pi * rho ** 2), 0.0, 1.0)
+    arc = 2.0 * np.pi - _covered_angle(phi - alpha, 2.0 * alpha)
+    return Boundary(S, np.where(on, lo, 0.0), np.where(on, hi, 0.0), arc)
+
+
+@dataclass
+class Boundary:
+    """A disk cut by lines, as its boundary: line pieces and arcs (see boundary)."""
+    S: np.ndarray        # (b, w) each line's offset (padding: far outside the disk)
+    lo: np.ndarray       # (b, w) its piece on the boundary, from lo to hi (both 0: none)
+    hi: np.ndarray
+    arc: np.ndarray      # (b,) angle of the circle left on the boundary, radians
+
+    @property
+    def inside(self) -> np.ndarray:
+        """(b,) whether the disk's centre lies in the region."""
+        return np.all(self.S >= 0.0, axis=1)
+
+
+def face_fraction(G: np.ndarray, S: np.ndarray, rho: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """Area of {|y| <= rho} ∩ {G_l·y <= S_l for all l} over the disk's area, (b,).
+
+    Green's theorem on the region's boundary, A = ½ ∮ y·n ds: a piece of line l (where
+    y·n = S_l) adds ½ S_l × its length, an arc of the circle ½ rho² × its angle.
+    """
+    edge = boundary(G, S, rho, tol)
+    return _area_share(edge, rho)
+
+
+def _area_share(edge: Boundary, rho: np.ndarray) -> np.ndarray:
+    area = 0.5 * np.sum(edge.S * (edge.hi - edge.lo), axis=1)
+    return np.clip((area + 0.5 * rho ** 2 * edge.arc) / (np.pi * rho ** 2), 0.0, 1.0)
+
+
+def solid_angle(edge: Boundary, h: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """The signed solid angle of the region seen from height h over the disk's centre,
+    Ω = ∫∫ h / (r² + h²)^(3/2) dA, (b,), where radius² = rho² + h² (the viewpoint is the
+    centre of a sphere through the disk's circle).
+
+    Green's theorem, Ω = ∮ F(r) dθ around the region with F(r) = sgn h - h / sqrt(r² + h²):
+    an arc adds F(rho) × its angle; a line piece at distance S, from τ = lo to hi,
+    sgn(h) Δθ - sgn(h) sgn(S) [atan(|h| τ / (|S| sqrt(τ² + S² + h²)))]; and the pieces' and
+    arcs' angles Δθ add up to 2π where the centre is inside the region, to 0 where not.
+    """
+    sh = np.where(h >= 0.0, 1.0, -1.0)
+    ss = np.where(edge.S >= 0.0, 1.0, -1.0)
+    a = np.maximum(np.abs(edge.S), 1e-300)
+    ah = np.abs(h)[:, None]
+
+    def atan_at(t):
+        return np.arctan(ah * t / (a * np.sqrt(t * t + a * a + ah * ah)))
+    lines = np.sum(ss * (atan_at(edge.hi) - atan_at(edge.lo)), axis=1)
+    return sh * 2.0 * np.pi * edge.inside - (h / radius) * edge.arc - sh * lines
+
+
+_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(8)
+
+
+def lens_volume(edge: Boundary, rho: np.ndarray, kappa: np.ndarray) -> np.ndarray:
+    """Volume between the disk's plane and a sphere of curvature kappa through its circle
+    (a curved wall, bulging by kappa rho²/2 at the centre), over the region, (b,).
+
+    ∫∫ height dA = ∮ G(r) dθ with G(r) = ∫_0^r height(s) s ds: an arc adds G(rho) × its
+    angle, a line piece ∫ S G(r) / r² dτ (r² = S² + τ²: smooth, by Gauss-Legendre)."""
+    q = (kappa * rho) ** 2
+
+    def G(r2):
+        x = kappa[:, None] ** 2 * r2
+        small = q[:, None] < 1e-4                     # the exact form cancels there
+        k = kappa[:, None]
+        series = k * (rho[:, None] ** 2 * r2 / 4 - r2 * r2 / 8) \
+            + k ** 3 * (rho[:, None] ** 4 * r2 / 16 - r2 ** 3 / 48)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            exact = (-np.expm1(1.5 * np.log1p(-np.minimum(x, 1.0))) / 3
+                     - np.sqrt(1.0 - q)[:, None] * x / 2) / k ** 3
+        return np.where(small, series, exact)
+    arcs = G((rho ** 2)[:, None])[:, 0] * edge.arc
+    mid, half = 0.5 * (edge.hi + edge.lo), 0.5 * (edge.hi - edge.lo)
+    total = np.zeros(len(rho))
+    for t, w in zip(_NODES, _WEIGHTS):
+        tau = mid + half * t
+        r2 = edge.S ** 2 + tau ** 2
+        total += np.sum(w * half * edge.S * G(r2) / np.maximum(r2, 1e-300), axis=1)
+    return arcs + total
 
 
 def _dots(a: np.ndarray, g: np.ndarray) -> np.ndarray:

@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..parallel import in_parts
+from .cells import FaceGeometry, cut_face_geometry, whole_face_geometry
 from .disk import CHUNK, disk_meets_halfplanes, face_fraction
 from .planes import plane_basis, wall_planes
 from .triangulation import RegularTriangulation
@@ -54,6 +55,19 @@ def face_weights_in_parts(p, r, i, j, subset, adj, triples, third) -> np.ndarray
     return out
 
 
+def face_geometry_in_parts(p, r, i, j, subset, adj, triples, third):
+    """face_geometry of pairs ``subset``, one part per core."""
+    weights = np.empty(len(subset))
+    out = FaceGeometry.empty(len(subset))
+
+    def part(sl):
+        weights[sl], geo = face_geometry(p, r, i, j, subset=subset[sl], adj=adj, third=third,
+                                         triples=triples)
+        out.put(sl, geo)
+    in_parts(part, len(subset), VISIBILITY_PARALLEL_MIN)
+    return weights, out
+
+
 def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
                  subset: np.ndarray | None = None, adj=None, third: str = "auto",
                  triples=None) -> np.ndarray:
@@ -73,7 +87,11 @@ def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     share = face_shares(p, r, i, j, subset, adj, third, exact_below=AREA_CERTAIN, triples=triples)
     if subset is not None:
         i, j = i[subset], j[subset]
-    _, _, rho2 = wall_planes(p, r, i, j)
+    return _weights(r, i, j, share, wall_planes(p, r, i, j)[2])
+
+
+def _weights(r, i, j, share, rho2):
+    """face_weights from the faces' shares of their disks."""
     x = np.clip(share * np.maximum(rho2, 0.0) / (FACE_RAMP * np.minimum(r[i], r[j]) ** 2), 0.0, 1.0)
     return np.where(rho2 <= 0.0, 0.0, x * x * (3.0 - 2.0 * x))          # smoothstep
 
@@ -95,9 +113,12 @@ def _wants_power(n_bubbles: int, asked: int, pairs: int) -> bool:
     return n_bubbles >= POWER_MIN_BUBBLES and asked >= POWER_MIN_FRACTION * pairs
 
 
-def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None):
-    """(visible (m,) bool, visible share of the disk (m,) float or None) for pairs (i, j);
-    shares are computed (exactly below ``areas``, see face_shares) unless areas is None.
+def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None,
+           geometry: bool = False):
+    """(visible (m,) bool, visible share of the disk (m,) float or None, FaceGeometry or
+    None) for pairs (i, j); shares are computed (exactly below ``areas``, see face_shares)
+    unless areas is None; ``geometry``: also each face's FaceGeometry (cells.py), and
+    every share exactly.
 
     ``i, j`` must be all the overlapping pairs (they define who can cut a wall);
     ``subset`` restricts the answer to those pair indices (the result then has their length).
@@ -136,8 +157,14 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None):
     fraction = np.ones(m) if areas is not None else None
     held = rho2 <= 0.0
     rho = np.sqrt(np.maximum(rho2, 0.0))
+
+    def done(pairs=np.zeros(0, int), G=None, S=None, count=None, tol=None):
+        if not geometry:
+            return visible, fraction, None
+        return visible, fraction, _geometry(p, r, i, j, c, rho, visible & ~held, pairs, G, S,
+                                            count, tol, fraction)
     if m == 0:
-        return visible, fraction
+        return done()
     q = k = None
     if triples is not None:
         q, k, adjacent = triples
@@ -149,7 +176,7 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None):
         common = adj[i].multiply(adj[j]).tocoo()
         q, k = common.row, common.col
     if len(q) == 0:
-        return visible, fraction
+        return done()
     u1, u2 = plane_basis(normal)
     e = p[k] - p[i[q]]                               # (t, 3), relative to p_i for precision
     # 2 z·e <= |e|² - r_k² + r_i² with z = c n + a u1 + b u2 in the wall's plane
@@ -180,6 +207,8 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None):
     tol = VISIBILITY_SLACK * (r[i[pairs]] + r[j[pairs]])
     visible[pairs], depth = disk_meets_halfplanes(G, S, rho_p, tol)
     visible[held] = True
+    if geometry:
+        return done(pairs, G, S, count, tol)
     if areas is not None:
         fraction[~visible] = 0.0
         # a face that holds a disk of radius sqrt(areas) r_min has at least that area over
@@ -194,7 +223,42 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None):
             wide = int(count[idx].max())
             fraction[pairs[idx]] = face_fraction(G[idx, :wide], S[idx, :wide], rho_p[idx], tol[idx])
         fraction[held] = 1.0
-    return visible, fraction
+    return visible, fraction, None
+
+
+def _geometry(p, r, i, j, c, rho, faced, pairs, G, S, count, tol, fraction):
+    """FaceGeometry of the pairs (i, j) with a face (``faced``): those cut by lines
+    (``pairs``, with their G, S, count, tol) and whole disks; sets the exact shares into
+    ``fraction`` (where given). A held pair (one sphere inside the other) has no face."""
+    m = len(i)
+    d = np.linalg.norm(p[j] - p[i], axis=1)
+    out = FaceGeometry.empty(m)
+    cut = np.zeros(m, bool)
+    if len(pairs):
+        keep = faced[pairs]
+        at = pairs[keep]
+        cut[at] = True
+        out.put(at, cut_face_geometry(r[i[at]], r[j[at]], c[at], d[at], rho[at],
+                                      G[keep], S[keep], count[keep], tol[keep]))
+    whole = np.flatnonzero(faced & ~cut)
+    out.put(whole, whole_face_geometry(r[i[whole]], r[j[whole]], c[whole], d[whole], rho[whole]))
+    out.h_i[:], out.h_j[:], out.d[:] = c, d - c, d
+    if fraction is not None:
+        fraction[:] = np.where(faced, out.area / np.maximum(np.pi * rho ** 2, 1e-300), 0.0)
+        fraction[~faced & (rho ** 2 <= 0.0)] = 1.0        # held pairs: as face_shares says
+    return out
+
+
+def face_geometry(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
+                  subset: np.ndarray | None = None, adj=None, third: str = "auto",
+                  triples=None):
+    """(weights (m,) as face_weights gives them, FaceGeometry (cells.py)) of overlapping
+    pairs (i, j), or of pairs ``subset``: every face measured exactly."""
+    _, share, geo = _faces(p, r, i, j, subset, adj, third, areas=1.0, triples=triples,
+                           geometry=True)
+    if subset is not None:
+        i, j = i[subset], j[subset]
+    return _weights(r, i, j, share, wall_planes(p, r, i, j)[2]), geo
 
 
 def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,

@@ -124,11 +124,14 @@ class RegularTriangulation:
 
     # -- keeping it regular ------------------------------------------------------------
 
-    def update(self, p: np.ndarray, points: np.ndarray, moved: np.ndarray | None = None) -> bool:
-        """Make this the regular triangulation of ``points`` at p: check, flip, or build.
-        ``moved``: the only bubbles that moved since the last update (None: any may have);
-        only the tetrahedra around them are checked. False when no triangulation exists
-        (qhull fails)."""
+    def update(self, p: np.ndarray, points: np.ndarray, moved: np.ndarray | None = None,
+               radii: np.ndarray | None = None) -> bool:
+        """Make this the regular triangulation of ``points`` at p (and ``radii``, where
+        they change): check, flip, or build. ``moved``: the only bubbles that moved or
+        changed radius since the last update (None: any may have); only the tetrahedra
+        around them are checked. False when no triangulation exists (qhull fails)."""
+        if radii is not None:
+            self.r = np.asarray(radii, dtype=float)
         if self.tets is None or len(points) != len(self.points) or not np.array_equal(points, self.points):
             return self.build(p, points, "bubbles")
         centre, room = self._room
