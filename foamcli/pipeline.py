@@ -55,6 +55,7 @@ class FrameState:
     alive: np.ndarray            # (n,) bool
     pairs: tuple                 # (i, j): the bubbles that share a wall
     extent: float                # scene_extent at the start: fixes near and far planes
+    curvature: np.ndarray | None = None   # (m,) each wall's curvature, 1/m (None: flat)
 
 
 def plan_render(scene_path, output: str, *, fmt: str | None = None, quality: str | None = None,
@@ -147,9 +148,12 @@ def _simulated_frames(scene: Scene, frames: list[int], fps: float):
             extent = scene_extent(state.p, solver.radii(state), scene.data["camera"]["target"])
         while k < len(frames) and steps[k] == state.step:
             # the springs at this state: the step from it reuses the decision
-            i, j, _ = solver.finder.springs(state.p, state.alive, solver.radii(state))
-            yield FrameState(frames[k], frame_time(frames[k], fps), state.p, solver.radii(state),
-                             model.smoky, state.alive, (i, j), extent)
+            radii = solver.radii(state)
+            i, j, _ = solver.finder.springs(state.p, state.alive, radii)
+            curvature = (solver.finder.wall_curvatures(radii, state.alive, i, j)
+                         if solver.volumes is not None else None)
+            yield FrameState(frames[k], frame_time(frames[k], fps), state.p, radii,
+                             model.smoky, state.alive, (i, j), extent, curvature)
             k += 1
         if k == len(frames):
             return
@@ -157,12 +161,15 @@ def _simulated_frames(scene: Scene, frames: list[int], fps: float):
 
 def _trajectory_frames(tr, frames: list[int], fps: float, target):
     from .sim.contacts import ContactFinder
-    finder = ContactFinder(tr.radii)
+    # sphere radii that are not the free ones: a run that kept the air, with curved walls
+    curved = not np.array_equal(tr.sphere_radii, np.broadcast_to(tr.radii, tr.sphere_radii.shape))
+    finder = ContactFinder(tr.radii, with_geometry=curved)
     extent = scene_extent(tr.positions[0], tr.sphere_radii[0], target)
     for f, k in zip(frames, nearest_records(tr.t, frames, fps)):
-        radii = tr.sphere_radii[k]
-        yield FrameState(f, frame_time(f, fps), tr.positions[k], radii, tr.smoky, tr.alive[k],
-                         finder.springs(tr.positions[k], tr.alive[k], radii)[:2], extent)
+        radii, alive = tr.sphere_radii[k], tr.alive[k]
+        i, j, _ = finder.springs(tr.positions[k], alive, radii)
+        yield FrameState(f, frame_time(f, fps), tr.positions[k], radii, tr.smoky, alive, (i, j),
+                         extent, finder.wall_curvatures(radii, alive, i, j) if curved else None)
 
 
 # -- walls → drawing → encoding ----------------------------------------------------------------
@@ -215,10 +222,11 @@ class _Drawing:
         self.renderer = Renderer(ctx, job.width, job.height, samples=ren["samples"],
                                  environment=resolve_environment(ren["environment"], job.scene.path),
                                  smoke=bool(first.smoky.any()), walls=len(first.radii) > 1,
-                                 wireframe=ren["wireframe"], surfaces=ren["surfaces"])
+                                 wireframe=ren["wireframe"], surfaces=ren["surfaces"],
+                                 curved=first.curvature is not None)
 
     def __call__(self, frame: FrameState) -> np.ndarray:
         from .walls.frame import frame_walls
-        walls = frame_walls(frame.p, frame.radii, frame.smoky, *frame.pairs)
+        walls = frame_walls(frame.p, frame.radii, frame.smoky, *frame.pairs, frame.curvature)
         return self.renderer.draw(frame.p, frame.radii, frame.smoky, frame.alive, walls,
                                   self.camera, frame.t, frame.extent)

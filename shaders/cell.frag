@@ -2,6 +2,10 @@
 // sphere's and the walls' entries, leave at the earliest exit (a convex set). The exit
 // point is the back of the film, the entry point its front. The sphere's silhouette is
 // anti-aliased analytically (coverage from the ray's distance to the centre, in pixels).
+// CURVED: a wall bulging away from the bubble bounds it by its sphere instead of its
+// plane (the cell stays convex); one bulging into it also cuts away what lies inside its
+// sphere: where the ray would cross that lens and come back into the cell (near the
+// rim of the face, seen edge on), the cell ends where the ray enters the lens.
 
 uniform mat4 u_viewproj;
 uniform vec3 u_eye;
@@ -23,6 +27,12 @@ vec4 surface(float th, int hit, bool facing, vec3 d, float coverage, out vec3 x)
 #ifdef WALLS
     if (on_wall) {
         n_out = wall_plane(hit).xyz;
+#ifdef CURVED
+        vec3 c; float rw;
+        float kappa = wall_info(hit).y;
+        if (wall_sphere(wall_plane(hit), kappa, v_center, v_radius, c, rw))
+            n_out = (kappa < 0.0 ? 1.0 : -1.0) * (x - c) / rw;   // outward from the cell
+#endif
 #ifndef ID_PASS
         if (!wall_drawn(hit)) return vec4(0.0);   // the neighbour draws it
 #endif
@@ -53,6 +63,21 @@ void main() {
     int first = int(v_info.x + 0.5), count = int(v_info.y + 0.5);
     for (int t = first; t < first + count; ++t) {
         vec4 w = wall_plane(t);
+#ifdef CURVED
+        vec3 c; float rw;
+        float kappa = wall_info(t).y;
+        if (kappa < 0.0 && wall_sphere(w, kappa, v_center, v_radius, c, rw)) {
+            // bulging away: the cell lies inside the wall's sphere
+            vec3 oc_w = u_eye - c;
+            float bw = dot(oc_w, d);
+            float disc = bw * bw - (dot(oc_w, oc_w) - rw * rw);
+            if (disc < 0.0) { t0 = 1.0; t1 = 0.0; break; }
+            float q = sqrt(disc);
+            if (-bw - q > t0) { t0 = -bw - q; hit0 = t; }
+            if (-bw + q < t1) { t1 = -bw + q; hit1 = t; }
+            continue;
+        }
+#endif
         float along = dot(w.xyz, d);
         float room = w.w - dot(w.xyz, u_eye);
         // a ray parallel to the wall counts as leaving it far away, or at once when it
@@ -62,6 +87,22 @@ void main() {
         if (exits && tw < t1) { t1 = tw; hit1 = t; }
         if (!exits && tw > t0) { t0 = tw; hit0 = t; }
     }
+#ifdef CURVED
+    // walls bulging into the bubble: their lenses are the neighbours'
+    for (int t = first; t < first + count && t0 <= t1; ++t) {
+        vec3 c; float rw;
+        float kappa = wall_info(t).y;
+        if (kappa <= 0.0 || !wall_sphere(wall_plane(t), kappa, v_center, v_radius, c, rw)) continue;
+        vec3 oc_w = u_eye - c;
+        float bw = dot(oc_w, d);
+        float disc = bw * bw - (dot(oc_w, oc_w) - rw * rw);
+        if (disc <= 0.0) continue;
+        float q = sqrt(disc);
+        float s0 = -bw - q, s1 = -bw + q;
+        if (s0 <= t0 && s1 > t0) { t0 = s1; hit0 = t; }        // starts in the lens
+        else if (s0 > t0 && s0 < t1) { t1 = s0; hit1 = t; }    // runs into it
+    }
+#endif
 #endif
     if (t0 > t1 || t1 <= 0.0) discard;
     vec3 x_front, x_back;

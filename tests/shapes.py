@@ -31,13 +31,15 @@ def shape_error(kind: str, normals: np.ndarray, distances: np.ndarray):
     return len(normals) - len(faces), worst, spread
 
 
-def monte_carlo_cells(p: np.ndarray, R: np.ndarray, samples: int, rng, curved: bool = True):
+def monte_carlo_cells(p: np.ndarray, R: np.ndarray, samples: int, rng, curved: bool = True,
+                      flat_pairs=()):
     """Cell volumes (n,) and their standard errors by sampling points, independent of the
     exact formulas (walls/cells.py): a point belongs to the bubble of least power
     |x - p|² - R² (flat walls: the power diagram cut by the spheres); with ``curved``, a
     point of the larger bubble's side that lies inside the Laplace cap of a wall, over
     that wall's face, goes to the smaller bubble. Each ball is sampled uniformly and a
-    point counts 1 / (the balls holding it), so that overlaps are not counted twice."""
+    point counts 1 / (the balls holding it), so that overlaps are not counted twice.
+    ``flat_pairs``: (i, j) whose wall stays flat however curved the others are."""
     n = len(R)
     vol = np.zeros(n)
     sq = np.zeros(n)
@@ -48,7 +50,7 @@ def monte_carlo_cells(p: np.ndarray, R: np.ndarray, samples: int, rng, curved: b
         power = np.sum((x[:, None, :] - p[None]) ** 2, axis=2) - R[None] ** 2
         owner = np.argmin(power, axis=1)
         if curved:
-            owner = _lens_owner(x, owner, p, R, power)
+            owner = _lens_owner(x, owner, p, R, power, {tuple(sorted(f)) for f in flat_pairs})
         holders = np.sum(power <= 0.0, axis=1)
         weight = 4.0 / 3.0 * np.pi * R[b] ** 3 / samples / holders
         vol += np.bincount(owner, weight, n)
@@ -57,13 +59,13 @@ def monte_carlo_cells(p: np.ndarray, R: np.ndarray, samples: int, rng, curved: b
     return vol, np.sqrt(sq)
 
 
-def _lens_owner(x, owner, p, R, power):
+def _lens_owner(x, owner, p, R, power, flat):
     """The owners after the curved walls take their lenses (see monte_carlo_cells)."""
     owner = owner.copy()
     n = len(R)
     for b in range(n):
         for k in range(n):
-            if k == b or not R[k] < R[b]:
+            if k == b or not R[k] < R[b] or (min(b, k), max(b, k)) in flat:
                 continue
             d = np.linalg.norm(p[k] - p[b])
             if d >= R[b] + R[k] or d <= R[b] - R[k]:
@@ -84,3 +86,39 @@ def _lens_owner(x, owner, p, R, power):
             flip = np.flatnonzero(mine)[(side < 0) & inside & on_face]
             owner[flip] = k
     return owner
+
+
+def film_angles(c1, r1, c2, r2, wall_kappa):
+    """The angles (degrees) where two spheres (centres, radii) cross, between the films:
+    inside bubble 1 (its outer film and the wall), inside bubble 2, and outside (the two
+    outer films). The wall passes through the circle, flat (kappa 0) or a sphere of
+    curvature kappa bulging into the larger bubble; all in the plane through both
+    centres."""
+    c1, c2 = np.asarray(c1, float), np.asarray(c2, float)
+    d = np.linalg.norm(c2 - c1)
+    e = (c2 - c1) / d
+    a = (r1 ** 2 - r2 ** 2 + d ** 2) / (2 * d)
+    rho = np.sqrt(r1 ** 2 - a ** 2)
+    u = np.cross(e, [0.0, 0.0, 1.0] if abs(e[2]) < 0.9 else [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    x = c1 + a * e + rho * u                           # a point of the circle
+    w = np.cross(e, u)
+
+    def tangent(normal, towards):                      # the film's direction in the e-u plane
+        t = np.cross(w, normal)
+        t /= np.linalg.norm(t)
+        return t if t @ towards > 0 else -t
+    t1 = tangent((x - c1) / r1, -e + u)
+    t2 = tangent((x - c2) / r2, e + u)
+    if abs(wall_kappa) * rho < 1e-9:
+        nw = e
+    else:
+        big = c1 if r1 > r2 else c2                    # the wall bulges into the larger bubble
+        towards_big = (big - (c1 + a * e)) / np.linalg.norm(big - (c1 + a * e))
+        centre = c1 + a * e - towards_big * np.sqrt(1.0 / wall_kappa ** 2 - rho ** 2)
+        nw = (x - centre) * abs(wall_kappa)
+    tw = tangent(nw, -u)
+
+    def angle(p, q):
+        return float(np.degrees(np.arccos(np.clip(p @ q, -1.0, 1.0))))
+    return angle(t1, tw), angle(t2, tw), angle(t1, t2)

@@ -47,7 +47,8 @@ class Renderer:
 
     def __init__(self, ctx, width: int, height: int, *, samples: int = 4,
                  environment: str | None = None, smoke: bool = False, walls: bool = True,
-                 wireframe: bool = False, surfaces: str = "exact", wall_buffer: bool | None = None):
+                 wireframe: bool = False, surfaces: str = "exact", wall_buffer: bool | None = None,
+                 curved: bool = False):
         import moderngl
         self.mgl = moderngl
         self.ctx, self.width, self.height = ctx, width, height
@@ -63,8 +64,10 @@ class Renderer:
         if wall_buffer is None:
             wall_buffer = storage_buffers_usable(ctx)
         wall_buffer = walls and wall_buffer
+        # curved walls (volume: preserve) on the ray-cast path only: the mesh stays flat
+        curved = curved and walls and self.surfaces == "exact"
         self.features = {k: 1 for k, on in (("WALLS", walls), ("WALL_BUFFER", wall_buffer),
-                                              ("SMOKE", smoke),
+                                              ("CURVED", curved), ("SMOKE", smoke),
                                               ("ENVIRONMENT", environment is not None),
                                               ("WIREFRAME", wireframe)) if on}
         self._programs: dict = {}
@@ -115,12 +118,12 @@ class Renderer:
             self._meshes[key] = self.ctx.vertex_array(program, [(vbo, "3f", "in_unit")], ibo)
         return self._meshes[key]
 
-    def _bind_walls(self, prog, planes: np.ndarray, flags: np.ndarray, id_pass: bool = False):
+    def _bind_walls(self, prog, planes: np.ndarray, infos: np.ndarray, id_pass: bool = False):
         """The frame's walls where the shaders read them (walls.glsl); the id pass reads no
-        flags (it draws every wall)."""
+        flags (it draws every wall), only the curvatures of curved walls."""
         if "WALL_BUFFER" in self.features:
             data = (np.ascontiguousarray(planes, np.float32).tobytes() or bytes(16),
-                    np.ascontiguousarray(flags, np.float32).tobytes() or bytes(4))
+                    np.ascontiguousarray(infos, np.float32).tobytes() or bytes(8))
             if self._wall_store is None:
                 self._wall_store = tuple(self.ctx.buffer(reserve=len(d), dynamic=True) for d in data)
             for binding, (buf, raw) in enumerate(zip(self._wall_store, data)):
@@ -129,31 +132,31 @@ class Renderer:
                 buf.write(raw)
                 buf.bind_to_storage_buffer(binding)
             return
-        self._upload_wall_textures(planes, flags)
+        self._upload_wall_textures(planes, infos)
         self._wall_store[0].use(1)
         self._wall_store[1].use(2)
         self._set(prog, "u_walls", 1)
-        if not id_pass:
-            self._set(prog, "u_wall_flags", 2)
+        if not id_pass or "CURVED" in self.features:
+            self._set(prog, "u_wall_infos", 2)
         self._set(prog, "u_walls_width", WALL_TEXTURE_WIDTH)
 
-    def _upload_wall_textures(self, planes: np.ndarray, flags: np.ndarray):
+    def _upload_wall_textures(self, planes: np.ndarray, infos: np.ndarray):
         count = max(len(planes), 1)
         rows = math.ceil(count / WALL_TEXTURE_WIDTH)
         texels = np.zeros((rows * WALL_TEXTURE_WIDTH, 4), np.float32)
         texels[:len(planes)] = planes
-        flag_texels = np.zeros(rows * WALL_TEXTURE_WIDTH, np.float32)
-        flag_texels[:len(flags)] = flags
+        info_texels = np.zeros((rows * WALL_TEXTURE_WIDTH, 2), np.float32)
+        info_texels[:len(infos)] = infos
         size = (WALL_TEXTURE_WIDTH, rows)
         if self._wall_store is None or self._wall_store[0].size != size:
             if self._wall_store is not None:
                 for t in self._wall_store:
                     t.release()
-            self._wall_store = (self.ctx.texture(size, 4, dtype="f4"), self.ctx.texture(size, 1, dtype="f4"))
+            self._wall_store = (self.ctx.texture(size, 4, dtype="f4"), self.ctx.texture(size, 2, dtype="f4"))
             for t in self._wall_store:
                 t.filter = (self.mgl.NEAREST, self.mgl.NEAREST)
         self._wall_store[0].write(texels.tobytes())
-        self._wall_store[1].write(flag_texels.tobytes())
+        self._wall_store[1].write(info_texels.tobytes())
 
     # -- frames ---------------------------------------------------------------------------
     @staticmethod
@@ -176,8 +179,8 @@ class Renderer:
         if shading:
             self._set(prog, "u_light_dir", LIGHT_DIR)
         if "WALLS" in self.features:
-            offsets, planes, flags = walls
-            self._bind_walls(prog, planes, flags, id_pass)
+            offsets, planes, infos = walls
+            self._bind_walls(prog, planes, infos, id_pass)
         if self.env_texture is not None and shading:
             self.env_texture.use(0)
             self._set(prog, "u_env", 0)
@@ -195,7 +198,7 @@ class Renderer:
         """One frame as (height, width, 3) uint8 sRGB.
 
         p (n, 3), r (n,), smoky, alive (n,) bool; walls = (offsets (n+1,), planes (w, 4),
-        flags (w,)) from ``frame_walls``; camera: the scene's camera block; t: time, s.
+        infos (w, 2)) from ``frame_walls``; camera: the scene's camera block; t: time, s.
         """
         ctx, mgl = self.ctx, self.mgl
         eye, vp = view_projection(camera, t, self.width / self.height, extent)
@@ -311,8 +314,8 @@ class Renderer:
         """
         ctx, mgl = self.ctx, self.mgl
         names = ("bubble.vert", "bubble.frag") if self.surfaces == "mesh" else ("cell.vert", "cell.frag")
-        prog = self.program(*names, {**{k: 1 for k in self.features if k.startswith("WALL")},
-                                    "ID_PASS": 1})
+        prog = self.program(*names, {**{k: 1 for k in self.features
+                                        if k.startswith("WALL") or k == "CURVED"}, "ID_PASS": 1})
         if self._id is None:
             tex = ctx.texture((self.width, self.height), 4, dtype="f4")
             self._id = (tex, ctx.framebuffer([tex], ctx.depth_renderbuffer((self.width, self.height))))

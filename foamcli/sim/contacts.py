@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..walls.cells import Cells, FaceGeometry, cells
+from ..walls.cells import Cells, FaceGeometry, cells, curvature
 from ..walls.faces import (POWER_MIN_BUBBLES, adjacency, face_geometry_in_parts,
                            face_weights_in_parts, power_triples)
 from ..walls.triangulation import RegularTriangulation
@@ -185,6 +185,18 @@ class ContactFinder:
             at_ref.volume = at_ref.volume + (np.bincount(i, grow * (1.0 - share), n)
                                              + np.bincount(j, grow * share, n)) * alive
         return at_ref
+
+    def wall_curvatures(self, radii: np.ndarray, alive: np.ndarray, i, j) -> np.ndarray:
+        """The curvature of the walls of pairs (i, j) (sorted, among the last ``springs``
+        call's), 1/m, each its Laplace curvature |1/R_i - 1/R_j| as far as the cells
+        curve it (walls/cells.py, wall_curving); zeros without geometry."""
+        if not self.with_geometry or self._vis_pairs is None or not len(i):
+            return np.zeros(len(i))
+        n = len(self.r)
+        curving = self.cells(radii, alive).curving
+        at = np.minimum(np.searchsorted(self._vis_pairs, i * n + j), len(self._vis_pairs) - 1)
+        found = self._vis_pairs[at] == i * n + j
+        return np.where(found, curving[at], 0.0) * curvature(radii[i], radii[j])
 
     def _triples(self, ref, ref_r, alive, i, j, moved, key):
         """(power_triples for all the pairs at the reference positions, their rings'

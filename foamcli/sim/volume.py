@@ -31,7 +31,8 @@ from ..errors import SimulationError
 VOLUME_RTOL = 1e-4          # a cell within this share of its air needs no Newton step
 START_RTOL = 1e-4           # ... and at the start, until every cell is this close
 MAX_START_ITERATIONS = 60   # ... and at the start
-FAIL_RTOL = 0.05            # a cell still this far off after them: the solve failed
+FAIL_RTOL = 0.05            # a cell this far off its air ...
+STALL_SECONDS = 3.0         # ... for this long (simulated) has not converged: the run stops
 MAX_CHANGE = 0.15           # a Newton step changes no radius by more than this share,
 MAX_RATE = 2.0              # ... and in a run no more than this share a second
 RELAX = 0.5                 # in a run, a step goes this share of the Newton step (see step)
@@ -54,6 +55,7 @@ class VolumeSolver:
         self.last = VolumeReport(0, 0.0)
         self.newton_steps = 0
         self.fallbacks = 0          # Newton steps whose linear solve fell back to Jacobi
+        self._off_since = np.full(len(self.r), np.inf)   # when each cell went FAIL_RTOL off
 
     def error(self, volume: np.ndarray, alive: np.ndarray) -> np.ndarray:
         """|V - V0| / V0 of each bubble, 0 for those not alive, (n,)."""
@@ -119,13 +121,30 @@ class VolumeSolver:
         MAX_RATE dt of itself. Within a step positions are fixed, and a foam's inner cells
         get their air as the bubbles move apart, over some steps: a faster change would
         outrun the motion and throw the foam apart."""
-        self.last = VolumeReport(0, float(self.error(cells.volume, alive).max(initial=0.0)))
+        err = self.error(cells.volume, alive)
+        self.last = VolumeReport(0, float(err.max(initial=0.0)))
+        self._stalled(err, state)
         if self.last.error <= VOLUME_RTOL:
             return radii
         R = self.newton_step(radii, cells, alive, min(MAX_CHANGE, MAX_RATE * dt), RELAX)
         self.last.iterations = 1
         self._check(R, cells, alive, state)
         return R
+
+    def _stalled(self, err, state):
+        """Raise SimulationError where a cell has been FAIL_RTOL off its air for
+        STALL_SECONDS: the volume solve does not converge."""
+        if state is None:
+            return
+        off = err > FAIL_RTOL
+        self._off_since = np.where(off, np.minimum(self._off_since, state.t), np.inf)
+        stuck = np.flatnonzero(state.t - self._off_since >= STALL_SECONDS)
+        if len(stuck):
+            worst = stuck[np.argsort(-err[stuck], kind="stable")][:8]
+            raise SimulationError(f"the volume solve did not converge: cells {FAIL_RTOL:.0%} or more "
+                                  f"off their air for {STALL_SECONDS:g} s (up to {err.max():.0%}); "
+                                  "try a smaller dt or a looser foam", state.step, state.t,
+                                  [int(b) for b in worst])
 
     def _check(self, R, cells, alive, state):
         """Raise SimulationError where radii ran away (too crowded) or became NaN."""

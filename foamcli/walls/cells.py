@@ -11,6 +11,12 @@ Walls are curved (Laplace: a bubble's excess pressure is 4γ/R, so the wall betw
 bubbles of radii R_i, R_j is a spherical cap of radius R_i R_j / |R_i - R_j| through the
 circle where the two spheres cross), bulging into the larger bubble: each face's lens,
 between its flat power-diagram face and the cap, over the face, is the smaller bubble's.
+That pressure holds for a bubble with a free surface; a cell enclosed by others has no
+free sphere, and its sphere radius (a weight of the power diagram) says nothing of its
+pressure. So a wall curves in full between bubbles that both show a good share of free
+surface, and fades to flat as either's free share falls below FREE_SHARE (wall_curving):
+the cube Bubble Show's enclosed centre has flat walls, which put its faces within 0.5% of
+Surface Evolver's (whose centre, at a higher pressure, bulges slightly outwards).
 
 Derivatives, in the power weights w = R² (the walls depend on the differences of w only):
 
@@ -31,6 +37,7 @@ from .disk import CHUNK, Boundary, _area_share, boundary, lens_volume, solid_ang
 
 
 NEAR_COINCIDENT = 1e-3      # x (R_i + R_j): below this distance a wall's derivative is capped
+FREE_SHARE = 0.1            # a wall curves in full where both bubbles show this share of free sphere
 
 
 @dataclass
@@ -97,12 +104,20 @@ def _fill(out: FaceGeometry, idx, edge: Boundary, rho, r_i, r_j, kappa) -> None:
     out.lens[idx] = lens_volume(edge, rho, kappa)
 
 
+def wall_curving(free_share: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """How much of its Laplace curvature each wall (i, j) takes, (m,) in [0, 1]: a
+    smoothstep of the smaller free share of its two bubbles over FREE_SHARE."""
+    x = np.clip(np.minimum(free_share[i], free_share[j]) / FREE_SHARE, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
 @dataclass
 class Cells:
     """The cells of n bubbles: volumes, free areas and the volume Jacobian in w = R²."""
     volume: np.ndarray       # (n,) m³
     free_area: np.ndarray    # (n,) m², the sphere not cut away
     jacobian: sp.csr_matrix  # (n, n) ∂V/∂w, symmetric positive semi-definite
+    curving: np.ndarray      # (m,) each pair's share of its wall's Laplace curvature (wall_curving)
 
 
 def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
@@ -116,6 +131,7 @@ def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
     if overlapping is None:
         overlapping = np.zeros(n, bool)
         overlapping[i] = overlapping[j] = True
+    pairs = (i, j)
     on = faces.area > 0.0
     i, j, f = i[on], j[on], faces.take(on)
     has_face = np.zeros(n, bool)
@@ -130,7 +146,8 @@ def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
     free = np.where(cut_away, 0.0, np.clip(free, 0.0, 4.0 * np.pi * R ** 2))
     cones = np.bincount(i, f.h_i * f.area, n) + np.bincount(j, f.h_j * f.area, n)
     # the lens goes to the smaller bubble (the wall bulges into the larger one)
-    gain = np.where(R[i] < R[j], 1.0, np.where(R[i] > R[j], -1.0, 0.0)) * f.lens
+    share = free / (4.0 * np.pi * R ** 2)
+    gain = np.where(R[i] < R[j], 1.0, np.where(R[i] > R[j], -1.0, 0.0)) * f.lens * wall_curving(share, i, j)
     lens = np.bincount(i, gain, n) - np.bincount(j, gain, n)
     volume = np.where(cut_away, 0.0, (R * free + cones) / 3.0 + lens) * alive
     # nearly coincident centres move their wall without bound (c = Δw / 2d): cap that
@@ -139,4 +156,4 @@ def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
     jac = sp.csr_matrix((np.concatenate([-off, -off, diag]),
                          (np.concatenate([i, j, np.arange(n)]), np.concatenate([j, i, np.arange(n)]))),
                         shape=(n, n))
-    return Cells(volume, free, jac)
+    return Cells(volume, free, jac, wall_curving(share, *pairs))

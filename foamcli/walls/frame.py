@@ -14,8 +14,9 @@ def per_bubble_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     """Walls grouped by bubble, as the renderer wants them.
 
     Returns offsets (n+1,), planes (2m, 4) with rows (nx, ny, nz, delta) such that a
-    point x of bubble b lies on its side of the wall when ``n · x <= delta``, and the
-    other bubble of each wall (2m,). Bubble b's walls are rows offsets[b]:offsets[b+1].
+    point x of bubble b lies on its side of the wall when ``n · x <= delta``, the other
+    bubble of each wall (2m,) and the pair it is (2m,). Bubble b's walls are rows
+    offsets[b]:offsets[b+1].
     """
     n, c, _ = wall_planes(p, r, i, j)
     owner = np.concatenate([i, j])
@@ -28,18 +29,26 @@ def per_bubble_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     counts = np.bincount(owner, minlength=n_bubbles)
     offsets = np.concatenate([[0], np.cumsum(counts)])
     planes = np.concatenate([normal, delta[:, None]], axis=1)[order]
-    return offsets, planes, other[order]
+    pair = np.tile(np.arange(len(i)), 2)[order]
+    return offsets, planes, other[order], pair
 
 
-def frame_walls(p, r, smoky, i, j):
+def frame_walls(p, r, smoky, i, j, curvature=None):
     """Walls of one frame for the shaders: (offsets (n+1,), planes (w, 4) float32,
-    flags (w,) float32), for the shared walls of pairs (i, j) (the springs at p).
+    infos (w, 2) float32), for the shared walls of pairs (i, j) (the springs at p).
 
-    A clear bubble draws a shared film only if it has the lower index (a wall is one film,
-    not two), or if the other bubble is smoky (whose milky face is drawn by the smoky
-    bubble itself).
+    infos[:, 0]: 1 where this bubble draws the wall's film: a clear bubble draws a shared
+    film only if it has the lower index (a wall is one film, not two), or if the other
+    bubble is smoky (whose milky face is drawn by the smoky bubble itself).
+    infos[:, 1]: the wall's curvature (m,) ``curvature`` of each pair, 1/m, signed for the
+    bubble: > 0 where the wall bulges into it (it is the larger), < 0 where it bulges away
+    (walls/cells.py); 0 without ``curvature``: flat.
     """
-    offsets, planes, other = per_bubble_walls(p, r, i, j, len(p))
+    offsets, planes, other, pair = per_bubble_walls(p, r, i, j, len(p))
     owner = np.repeat(np.arange(len(p)), np.diff(offsets))
-    flags = (smoky[owner] | smoky[other] | (owner < other)).astype(np.float32)
-    return offsets, planes.astype(np.float32), flags
+    infos = np.zeros((len(owner), 2), np.float32)
+    infos[:, 0] = smoky[owner] | smoky[other] | (owner < other)
+    if curvature is not None and len(i):
+        kappa = np.asarray(curvature, float)[pair]
+        infos[:, 1] = np.where(r[owner] > r[other], kappa, -kappa)
+    return offsets, planes.astype(np.float32), infos
