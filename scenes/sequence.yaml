@@ -5,9 +5,11 @@ simulation:
   dt: 0.01
   steps: 600
   gravity: false
-  # light viscous drag: bubbles coast in. Strong film (Laplacian) damping takes up the snap
-  # of each arrival: at 0.3 an accurate solve threw a bubble out of the cluster
-  damping: {viscous: 0.0001, laplacian: 4.0}
+  # light viscous drag: bubbles coast in. Film (Laplacian) damping takes up the snap of
+  # each arrival: at 0.3 an accurate solve threw a bubble out of the cluster; at 4 a spring
+  # just fading in coupled a slow bubble to a fast one in full (the normalised Laplacian
+  # counts springs, not their weights: README, Known gaps) and threw it out
+  damping: {viscous: 0.0001, laplacian: 1.0}
 bubbles:
   # pairs from opposite sides, so the cluster gathers in place (no net momentum)
   - {position: [0.0, 0.0, 0.0], radius: 0.05}

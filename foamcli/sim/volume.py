@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import SimulationError
@@ -36,6 +37,7 @@ STALL_SECONDS = 3.0         # ... for this long (simulated) has not converged: t
 MAX_CHANGE = 0.15           # a Newton step changes no radius by more than this share,
 MAX_RATE = 2.0              # ... and in a run no more than this share a second
 RELAX = 0.5                 # in a run, a step goes this share of the Newton step (see step)
+DAMPING = 0.25              # x a free bubble's ∂V/∂w, added to every cell's (see newton_step)
 MAX_GROWTH = 4.0            # no sphere radius above this x the free radius: too crowded
 CG_RTOL = 1e-6              # the linear solve of each Newton step
 
@@ -76,7 +78,12 @@ class VolumeSolver:
         dw = np.zeros(len(R))
         if on.any():
             idx = np.flatnonzero(on)
-            A = cells.jacobian[idx][:, idx]
+            # the cells inside a foam depend on the differences of w alone: a shift of all
+            # of them moves only the outer bubbles' free surfaces, so Newton's step there is
+            # huge and wrong (the bubbles would have to move first). Each cell is made as
+            # stiff as if DAMPING of its sphere were free (Levenberg-Marquardt): the
+            # differences are solved, the level follows as the foam moves
+            A = cells.jacobian[idx][:, idx] + sp.diags(DAMPING * 2.0 * np.pi * R[idx])
             b = (self.v0 - cells.volume)[idx]
             inv = 1.0 / np.maximum(A.diagonal(), 1e-300)
             with np.errstate(all="ignore"):
