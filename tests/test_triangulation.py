@@ -133,3 +133,32 @@ def test_walls_decided_in_parts_equal_one_pass(settling_foam, monkeypatch):
     i, j = finder.neighbours.overlapping(p, alive)
     assert len(i) > 1000
     np.testing.assert_allclose(finder._weights, face_weights(p, r, i, j), rtol=0, atol=1e-12)
+
+
+def test_a_foam_moved_as_a_whole_decides_no_wall_again(settling_foam):
+    """Reuse is judged in the foam's own frame: translated by metres and turned by a large
+    angle, a foam gives the same springs and weights and decides no wall again."""
+    r, frames = settling_foam
+    p = frames[-1]
+    alive = np.ones(len(r), bool)
+    finder = ContactFinder(r)
+    i0, j0, w0 = finder.springs(p, alive)
+    decided = finder.visibility_evaluations
+    axis = np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5])
+    for k, angle in enumerate(np.linspace(0.3, 2.5, 6)):
+        # Rodrigues' rotation about axis, then a shift of several metres
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        rotation = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+        moved = p @ rotation.T + np.array([3.0, -7.5, 1.25]) * (k + 1)
+        i, j, w = finder.springs(moved, alive)
+        np.testing.assert_array_equal(i, i0)
+        np.testing.assert_array_equal(j, j0)
+        np.testing.assert_allclose(w, w0, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(finder.frame[0], rotation, atol=1e-9)
+    assert finder.visibility_evaluations == decided
+    assert finder.neighbours.list_builds == 1 and finder.neighbours.relists == 0
+    # and a deformation is still seen: one bubble moved within the foam is decided again
+    bent = moved.copy()
+    bent[0] += 0.01 * r.min()
+    finder.springs(bent, alive)
+    assert finder.visibility_evaluations == decided + 1

@@ -57,6 +57,8 @@ class ContactFinder:
         self._ring_hash = None
         self._triples_of = None      # _RingTriples
         self.visibility_evaluations = 0
+        self.frame = (np.eye(3), np.zeros(3))   # the foam's rigid motion: world = R body + t
+        self._last_p = None          # the positions (and who was alive) at the last call
 
     def find(self, p: np.ndarray, alive: np.ndarray):
         """The spring pairs (i, j), i < j, under this finder's rule (weights > 0)."""
@@ -76,8 +78,14 @@ class ContactFinder:
         changes; in a small one every bubble overlapping both). So every weight is exact
         for positions within that distance of the present ones, and a bubble that does
         not move that far costs nothing.
+
+        All of it is decided in the foam's own frame (``_body``): the positions less the
+        rigid motion that best carries the references onto them, so that a foam that falls
+        or turns as a whole moves no bubble from its reference and decides nothing again
+        (pairs and weights depend on distances alone).
         """
         r = self.r if radii is None else np.asarray(radii, dtype=float)
+        world, p = p, self._body(p, alive)
         pairs = self.neighbours.overlapping(p, alive, r)
         i, j = pairs
         if len(i) == 0 or (self.rule == "overlap" and not self.with_geometry):
@@ -153,7 +161,39 @@ class ContactFinder:
         self._vis_pairs, self._weights, self._geometry = key, weight, geometry
         if self.rule == "overlap":          # the walls were decided for the cells alone
             return i, j, np.ones(len(i))
-        return self._springs_of.at(p)
+        return self._springs_of.at(world)
+
+    def _body(self, p: np.ndarray, alive: np.ndarray) -> np.ndarray:
+        """Positions p (n, 3) in the foam's own frame: p less its rigid motion.
+
+        The motion since the last call is fitted (Kabsch's least squares over the bubbles
+        alive in both) and added to the frame's, where that carries the references at least
+        twice as near the bubbles as the frame so far, for the median bubble: a foam that
+        falls or turns moves its frame with it, exactly; a cluster at rest that a few
+        bubbles fly into keeps its frame (a fit to those few would move every other bubble
+        off its reference). Fitting each step's motion, not the references (of different
+        ages, each within the reuse distance), keeps the frame from drifting."""
+        last, self._last_p = self._last_p, (p.copy(), alive.copy())
+        if self._vis_p is None or last is None:
+            return (p - self.frame[1]) @ self.frame[0]
+        both = alive & last[1]
+        if np.count_nonzero(both) < 1:
+            return (p - self.frame[1]) @ self.frame[0]
+        before, now = last[0][both], p[both]
+        c_before, c_now = before.mean(axis=0), now.mean(axis=0)
+        u, _, vt = np.linalg.svd((before - c_before).T @ (now - c_now))
+        flip = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+        turn = vt.T @ np.diag([1.0, 1.0, flip]) @ u.T         # now - c_now ≈ turn (before - c_before)
+        rotation, shift = self.frame
+        moved = (turn @ rotation, turn @ (shift - c_before) + c_now)
+        ref = self._vis_p[both]
+
+        def off(frame):
+            return float(np.median(np.sum(((now - frame[1]) @ frame[0] - ref) ** 2, axis=1)))
+        if off(moved) < 0.25 * off(self.frame):
+            self.frame = moved
+        rotation, shift = self.frame
+        return (p - shift) @ rotation
 
     def _decide(self, p, r, i, j, subset, adj, triples, third):
         """(face weights, FaceGeometry or None) of pairs ``subset``."""
