@@ -386,29 +386,14 @@ def test_a_foam_is_numbered_along_a_space_filling_curve():
     assert gap < 0.1 * np.median(np.abs(shuffled[1] - shuffled[0])), gap
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_power_triangulation_and_overlap_graph_give_the_same_walls(seed):
-    """The fast path (third bubbles from the regular triangulation) is exact, not a heuristic."""
-    rng = np.random.default_rng(seed)
-    n = 300
-    p = rng.uniform(-0.25, 0.25, (n, 3))
-    r = rng.uniform(0.03, 0.07, n)
-    i, j = brute_force_overlaps(p, r)
-    by_overlap = visible_walls(p, r, i, j, third="overlap")
-    by_power = visible_walls(p, r, i, j, third="power")
-    assert 0 < by_overlap.sum() < len(i)
-    np.testing.assert_array_equal(by_power, by_overlap)
-
-
 def test_faces_of_some_pairs_are_those_of_the_whole_foam():
-    """The finder re-decides only the pairs near bubbles that moved; a subset large enough
-    to take the power triangulation must still triangulate the whole foam (a triangulation
-    of the subset's own bubbles misses cutters: spurious full-strength springs)."""
+    """The finder re-decides only the pairs near bubbles that moved: the walls of some
+    pairs, cut by the bubbles of all the pairs, are those of the whole foam."""
     model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
     p, r = model.p0, model.radii
     i, j = brute_force_overlaps(p, r)
     full = face_shares(p, r, i, j)
-    subset = np.arange(0, len(i), 3)                     # a third: the power-triangulation path
+    subset = np.arange(0, len(i), 3)
     part = face_shares(p, r, i, j, subset=subset)
     assert 0 < np.count_nonzero(full[subset] < 1.0)      # some of them are cut
     np.testing.assert_allclose(part, full[subset], rtol=0, atol=1e-12)

@@ -79,7 +79,7 @@ def test_cell_volumes_match_monte_carlo(seed, curved, monkeypatch):
     from foamcli.walls import cells as cells_module
     monkeypatch.setattr(cells_module, "FREE_SHARE", 1e-12)
     p, r, i, j = random_cluster(12, seed)
-    _, geo = face_geometry(p, r, i, j, third="overlap")
+    _, geo = face_geometry(p, r, i, j)
     if not curved:
         geo.lens[:] = 0.0
     result = cells(r, np.ones(len(r), bool), i, j, geo)
@@ -98,7 +98,7 @@ def test_cell_volumes_match_monte_carlo(seed, curved, monkeypatch):
 def test_free_areas_match_sampled_spheres():
     """A point of sphere b is free where no other bubble's power there is below 0."""
     p, r, i, j = random_cluster(12, 3)
-    _, geo = face_geometry(p, r, i, j, third="overlap")
+    _, geo = face_geometry(p, r, i, j)
     free = cells(r, np.ones(len(r), bool), i, j, geo).free_area / (4 * np.pi * r ** 2)
     rng = np.random.default_rng(4)
     for b in range(len(r)):
@@ -117,7 +117,7 @@ def test_volume_jacobian_matches_finite_differences():
     alive = np.ones(len(r), bool)
 
     def volumes(radii, lens):
-        _, geo = face_geometry(p, radii, i, j, third="overlap")
+        _, geo = face_geometry(p, radii, i, j)
         if not lens:
             geo.lens[:] = 0.0
         return cells(radii, alive, i, j, geo)

@@ -5,34 +5,24 @@ pairs that share a visible wall of the foam (walls/faces.py) — adjacent cells 
 power diagram restricted to the union of the spheres — each weighted by its face, and
 any overlapping pair squeezed well below its rest length (springs.py).
 
-The overlapping pairs come from a Verlet neighbour list (neighbours.py). The bubbles
-that can cut a pair's wall come from the regular triangulation, kept across steps by
-flips (walls/triangulation.py); walls are decided again only around bubbles that moved
-(ContactFinder.springs).
+The overlapping pairs come from a Verlet neighbour list (neighbours.py); the bubbles that
+can cut a pair's wall are those overlapping both (the overlap graph's rows), and one
+compiled pass decides each face (walls/kernels.py). Walls are decided again only around
+bubbles that moved relative to the foam (ContactFinder.springs).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
+import scipy.sparse as sp
 
+from ..parallel import threads
 from ..walls.cells import Cells, FaceGeometry, cells, curvature
-from ..walls.faces import (POWER_MIN_BUBBLES, adjacency, face_geometry_in_parts,
-                           face_weights_in_parts, power_triples)
-from ..walls.triangulation import RegularTriangulation
+from ..walls.faces import FACE_RAMP, VISIBILITY_SLACK
+from ..walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, overlap_graph
 from .neighbours import NeighbourList
 from .springs import SpringSet
 
 REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
-
-
-@dataclass
-class _RingTriples:
-    """power_triples of the finder's pairs for one set of rings, and their signatures."""
-    rings: tuple                 # RegularTriangulation.rings() they were found in
-    key: np.ndarray              # the pairs, as keys i * n + j
-    triples: tuple               # (pair index q, third bubble k, adjacent (m,) bool)
-    signature: np.ndarray        # (m, 3), see ContactFinder._signature
 
 
 class ContactFinder:
@@ -52,10 +42,9 @@ class ContactFinder:
         self._weights = None         # their face weights
         self._vis_source = None      # the overlap arrays they were decided for
         self._springs_of = None      # the SpringSet of those weights
-        self._triangulation = None
-        self._ring_sig = None
-        self._ring_hash = None
-        self._triples_of = None      # _RingTriples
+        self._graph = None           # (pair keys, indptr, indices): the overlap graph's rows
+        self._killers = None         # each pair's last hiding bubble (walls/kernels.py) ...
+        self._killers_of = None      # ... for these pair keys
         self.visibility_evaluations = 0
         self.frame = (np.eye(3), np.zeros(3))   # the foam's rigid motion: world = R body + t
         self._last_p = None          # the positions (and who was alive) at the last call
@@ -72,12 +61,9 @@ class ContactFinder:
         Walls rule, incrementally. Walls are decided on reference positions and radii: each
         bubble's when it was last looked at, renewed once it has moved, or its radius has
         changed, more than REUSE_DISTANCE x min radius. A pair is decided again when one
-        of its bubbles is renewed: i, j and those that could cut its wall (in a foam of
-        many bubbles the ring of its edge in the regular triangulation of the reference
-        positions, kept across steps, see triangulation.py, and so also when that ring
-        changes; in a small one every bubble overlapping both). So every weight is exact
-        for positions within that distance of the present ones, and a bubble that does
-        not move that far costs nothing.
+        of its bubbles is renewed: i, j and those that could cut its wall (every bubble
+        overlapping both). So every weight is exact for positions within that distance of
+        the present ones, and a bubble that does not move that far costs nothing.
 
         All of it is decided in the foam's own frame (``_body``): the positions less the
         rigid motion that best carries the references onto them, so that a foam that falls
@@ -98,23 +84,20 @@ class ContactFinder:
         geometry = self._geometry
         if self._vis_pairs is None:
             self._vis_p, self._vis_r = p.copy(), r.copy()
-            triples, self._ring_sig = self._triples(p, self._vis_r, alive, i, j, None, key)
-            weight, geometry = self._decide(p, self._vis_r, i, j, np.arange(len(i)), None, triples,
-                                            "auto")
+            weight, geometry = self._decide(p, self._vis_r, i, j, key, np.arange(len(i)))
             self.visibility_evaluations += 1
         else:
             tau = REUSE_DISTANCE * float(self.r.min())
             dirty = np.sum((p - self._vis_p) ** 2, axis=1) > tau * tau
             if r is not self._vis_r:
                 dirty |= np.abs(r - self._vis_r) > tau
-            old_key, old_weight, sig = self._vis_pairs, self._weights, self._ring_sig
+            old_key, old_weight = self._vis_pairs, self._weights
             if key is old_key or np.array_equal(key, old_key):
                 weight, new = old_weight, np.zeros(len(key), bool)
             else:
                 at = np.minimum(np.searchsorted(old_key, key), len(old_key) - 1)
                 found = old_key[at] == key if len(old_key) else np.zeros(len(key), bool)
                 weight = np.where(found, old_weight[at] if len(old_key) else 0.0, 1.0)
-                sig = np.where(found[:, None], sig[at] if len(old_key) else np.nan, np.nan)
                 if geometry is not None:
                     geometry = geometry.take(at) if len(old_key) else FaceGeometry.empty(len(key))
                 new = ~found
@@ -126,32 +109,17 @@ class ContactFinder:
             if dirty.any():
                 self._vis_p[dirty] = p[dirty]
                 self._vis_r[dirty] = r[dirty]
-                ref, ref_r = self._vis_p, self._vis_r
-                adj = None
-                triples, now = self._triples(ref, ref_r, alive, i, j, np.flatnonzero(dirty), key)
-                if triples is None:
-                    adj = adjacency(i, j, n)
-                    near_dirty = adj @ dirty.astype(np.int8) > 0
-                    need = dirty[i] | dirty[j] | (near_dirty[i] & near_dirty[j]) | new
-                else:
-                    q, k, adjacent = triples
-                    moved = dirty[i] | dirty[j]
-                    cut_moved = np.zeros(len(i), bool)
-                    cut_moved[q[dirty[k]]] = True
-                    # a pair that is no edge has no face (weight 0) while its ring stays empty
-                    need = new | (adjacent & (moved | cut_moved))
-                    if now is not sig:                  # the rings or the pairs changed
-                        need |= np.any(now != sig, axis=1)
-                    sig = now
-                need = np.flatnonzero(need)
+                # a wall changes with i, j and the bubbles overlapping both
+                indptr, indices = self._graph_of(key, i, j)[1:]
+                rows = sp.csr_matrix((np.ones(len(indices), np.int8), indices, indptr), shape=(n, n))
+                near = rows @ dirty.astype(np.int8) > 0
+                need = np.flatnonzero(dirty[i] | dirty[j] | (near[i] & near[j]) | new)
                 if len(need):
                     weight = weight.copy()
-                    weight[need], fresh = self._decide(ref, ref_r, i, j, need, adj, triples,
-                                                       "overlap" if triples is None else "auto")
+                    weight[need], fresh = self._decide(self._vis_p, self._vis_r, i, j, key, need)
                     if geometry is not None:
                         geometry.put(need, fresh)
                     self.visibility_evaluations += 1
-            self._ring_sig = sig
         if self._springs_of is None or key is not self._vis_pairs:
             self._springs_of = SpringSet(r, i, j, weight)
         elif weight is not self._weights:               # the same pairs, some weights new
@@ -195,11 +163,37 @@ class ContactFinder:
         rotation, shift = self.frame
         return (p - shift) @ rotation
 
-    def _decide(self, p, r, i, j, subset, adj, triples, third):
-        """(face weights, FaceGeometry or None) of pairs ``subset``."""
-        if not self.with_geometry:
-            return face_weights_in_parts(p, r, i, j, subset, adj, triples, third), None
-        return face_geometry_in_parts(p, r, i, j, subset, adj, triples, third)
+    def _graph_of(self, key, i, j):
+        """The overlap graph of pairs (i, j) (keys ``key``), kept while they stay."""
+        if self._graph is None or not (self._graph[0] is key or np.array_equal(self._graph[0], key)):
+            self._graph = (key, *overlap_graph(i, j, len(self.r)))
+        return self._graph
+
+    def _decide(self, p, r, i, j, key, subset):
+        """(face weights, FaceGeometry or None) of pairs ``subset`` at positions p and
+        radii r (walls/kernels.py)."""
+        _, indptr, indices = self._graph_of(key, i, j)
+        m = len(subset)
+        weight = np.empty(m)
+        geo = FaceGeometry.empty(m) if self.with_geometry else None
+        fields = ([geo.area, geo.h_i, geo.h_j, geo.omega_i, geo.omega_j, geo.lens, geo.d]
+                  if geo is not None else [np.empty(0)] * 7)
+        if self._killers is None or len(self._killers) != len(key) or self._killers_of is not key:
+            self._killers = self._carry_killers(key)
+        decide_faces(p, r, i, j, np.asarray(subset, np.int64), indptr, indices, VISIBILITY_SLACK,
+                     FACE_RAMP, geo is not None, self._killers, weight, *fields, LENS_NODES,
+                     LENS_WEIGHTS, 4 * threads())
+        return weight, geo
+
+    def _carry_killers(self, key):
+        """The killers (walls/kernels.decide_faces) of the last pairs carried to pairs
+        ``key`` (-1 for the new ones)."""
+        old_key, old = self._killers_of, self._killers
+        self._killers_of = key
+        if old is None or old_key is None or not len(old_key):
+            return np.full(len(key), -1, np.int64)
+        at = np.minimum(np.searchsorted(old_key, key), len(old_key) - 1)
+        return np.where(old_key[at] == key, old[at], -1).astype(np.int64)
 
     def cells(self, radii: np.ndarray, alive: np.ndarray, p: np.ndarray | None = None,
               p_next: np.ndarray | None = None) -> Cells:
@@ -238,33 +232,3 @@ class ContactFinder:
         found = self._vis_pairs[at] == i * n + j
         return np.where(found, curving[at], 0.0) * curvature(radii[i], radii[j])
 
-    def _triples(self, ref, ref_r, alive, i, j, moved, key):
-        """(power_triples for all the pairs at the reference positions, their rings'
-        signatures (m, 3)) from the triangulation kept across steps (``moved``: the
-        bubbles renewed since it was last made regular, None: any); (None, NaN rows) for
-        a small foam (POWER_MIN_BUBBLES) or where there is no triangulation. Both are kept
-        while neither the rings nor the pairs change.
-
-        A signature is the ring's count and two sums of random integers below 2^20 per
-        bubble: exact in floats, whatever the order, so equal rings give equal rows."""
-        if len(self.r) >= POWER_MIN_BUBBLES:
-            if self._triangulation is None:
-                self._triangulation = RegularTriangulation(ref_r)
-            if self._triangulation.update(ref, np.flatnonzero(alive), moved, ref_r):
-                rings = self._triangulation.rings()
-                cached = self._triples_of
-                if (cached is None or cached.rings is not rings
-                        or not (cached.key is key or np.array_equal(cached.key, key))):
-                    triples = power_triples(ref, ref_r, i, j, rings=rings)
-                    cached = _RingTriples(rings, key, triples, self._signature(triples, len(i)))
-                    self._triples_of = cached
-                return cached.triples, cached.signature
-        return None, np.full((len(i), 3), np.nan)
-
-    def _signature(self, triples, m: int):
-        if self._ring_hash is None:
-            self._ring_hash = np.random.default_rng(0).integers(0, 2 ** 20, (2, len(self.r))).astype(float)
-        q, k, _ = triples
-        return np.stack([np.bincount(q, minlength=m).astype(float),
-                         np.bincount(q, weights=self._ring_hash[0, k], minlength=m),
-                         np.bincount(q, weights=self._ring_hash[1, k], minlength=m)], axis=1)

@@ -4,8 +4,10 @@ A wall is the disk where two spheres cross (planes.py). It is *visible* when som
 of it is not cut away by the walls of a third bubble: decided exactly, as the
 feasibility of a disk intersected with half-planes (disk.py), so it looks at the whole
 disk, not at one point of it. The bubbles that can cut a wall are those overlapping
-both, or (in a foam of many bubbles) the ring of the pair's edge in the regular
-triangulation (triangulation.py).
+both.
+
+These are numpy functions over batches of pairs: the reference that the finder's
+compiled kernel (kernels.py) is held to, and what one-off callers use.
 
 A spring that switches on and off with its wall has no equilibrium at the switch (a
 compressed pair pushes itself apart until its face vanishes, then drifts back: it
@@ -18,16 +20,11 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..parallel import in_parts
 from .cells import FaceGeometry, cut_face_geometry, whole_face_geometry
 from .disk import CHUNK, disk_meets_halfplanes, face_fraction
 from .planes import plane_basis, wall_planes
-from .triangulation import RegularTriangulation
 
 VISIBILITY_SLACK = 1e-6      # a wall is visible while cut away by less than this x (r_i + r_j)
-VISIBILITY_PARALLEL_MIN = 2000   # walls decided in one part per core from this many on
-POWER_MIN_BUBBLES = 64       # below this, third bubbles come from the overlap graph
-POWER_MIN_FRACTION = 0.01    # one-off calls: triangulate when deciding this share of pairs or more
 FACE_RAMP = 0.02             # a spring's weight ramps up while its face grows to this x π r_min²
 AREA_CERTAIN = 0.05          # faces are measured exactly below this x π r_min² (> FACE_RAMP)
 
@@ -39,38 +36,13 @@ def adjacency(i: np.ndarray, j: np.ndarray, n: int) -> sp.csr_matrix:
 
 
 def visible_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
-                  subset: np.ndarray | None = None, adj=None, third: str = "auto") -> np.ndarray:
+                  subset: np.ndarray | None = None, adj=None) -> np.ndarray:
     """For overlapping pairs (i, j): whether their wall is visible, (m,) bool (see _faces)."""
-    return _faces(p, r, i, j, subset, adj, third, areas=None)[0]
-
-
-def face_weights_in_parts(p, r, i, j, subset, adj, triples, third) -> np.ndarray:
-    """face_weights of pairs ``subset``, one part per core: the visibility batches are
-    numpy (GIL released), so the parts run side by side."""
-    out = np.empty(len(subset))
-
-    def part(sl):
-        out[sl] = face_weights(p, r, i, j, subset=subset[sl], adj=adj, third=third, triples=triples)
-    in_parts(part, len(subset), VISIBILITY_PARALLEL_MIN)
-    return out
-
-
-def face_geometry_in_parts(p, r, i, j, subset, adj, triples, third):
-    """face_geometry of pairs ``subset``, one part per core."""
-    weights = np.empty(len(subset))
-    out = FaceGeometry.empty(len(subset))
-
-    def part(sl):
-        weights[sl], geo = face_geometry(p, r, i, j, subset=subset[sl], adj=adj, third=third,
-                                         triples=triples)
-        out.put(sl, geo)
-    in_parts(part, len(subset), VISIBILITY_PARALLEL_MIN)
-    return weights, out
+    return _faces(p, r, i, j, subset, adj, areas=None)[0]
 
 
 def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
-                 subset: np.ndarray | None = None, adj=None, third: str = "auto",
-                 triples=None) -> np.ndarray:
+                 subset: np.ndarray | None = None, adj=None) -> np.ndarray:
     """For overlapping pairs (i, j): the weight of their face's spring, (m,) in [0, 1].
 
     A smooth ramp in the face's area a = A / (π min(r_i, r_j)²): 0 for a hidden wall,
@@ -84,7 +56,7 @@ def face_weights(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     is continuous there (a held pair weighing 1 made the weight jump from 1 to 0 as the
     smaller sphere came out through the larger one's surface).
     """
-    share = face_shares(p, r, i, j, subset, adj, third, exact_below=AREA_CERTAIN, triples=triples)
+    share = face_shares(p, r, i, j, subset, adj, exact_below=AREA_CERTAIN)
     if subset is not None:
         i, j = i[subset], j[subset]
     return _weights(r, i, j, share, wall_planes(p, r, i, j)[2])
@@ -97,24 +69,17 @@ def _weights(r, i, j, share, rho2):
 
 
 def face_shares(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
-                subset: np.ndarray | None = None, adj=None, third: str = "auto",
-                exact_below: float = 1.0, triples=None) -> np.ndarray:
+                subset: np.ndarray | None = None, adj=None, exact_below: float = 1.0) -> np.ndarray:
     """For overlapping pairs (i, j): the share of each wall's disk that is their face, (m,).
 
     0 for a hidden wall, 1 for a wall no third bubble cuts (or one sphere inside the other).
     A face that provably has an area of at least ``exact_below`` x π min(r_i, r_j)² may
     be given as 1: the exact area is computed only where it could matter.
     """
-    return _faces(p, r, i, j, subset, adj, third, areas=exact_below, triples=triples)[1]
+    return _faces(p, r, i, j, subset, adj, areas=exact_below)[1]
 
 
-def _wants_power(n_bubbles: int, asked: int, pairs: int) -> bool:
-    """Whether third bubbles for ``asked`` of ``pairs`` pairs come from the triangulation."""
-    return n_bubbles >= POWER_MIN_BUBBLES and asked >= POWER_MIN_FRACTION * pairs
-
-
-def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None,
-           geometry: bool = False):
+def _faces(p, r, i, j, subset, adj, areas: float | None, geometry: bool = False):
     """(visible (m,) bool, visible share of the disk (m,) float or None, FaceGeometry or
     None) for pairs (i, j); shares are computed (exactly below ``areas``, see face_shares)
     unless areas is None; ``geometry``: also each face's FaceGeometry (cells.py), and
@@ -122,10 +87,7 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None,
 
     ``i, j`` must be all the overlapping pairs (they define who can cut a wall);
     ``subset`` restricts the answer to those pair indices (the result then has their length).
-    ``third``: where the bubbles that may cut a wall come from: ``overlap`` (every bubble
-    overlapping both), ``power`` (the ring of the pair's edge in the regular
-    triangulation, see power_triples), or ``auto`` (power for many pairs of many bubbles).
-    ``triples``: power_triples' answer for all the pairs (i, j), if the caller has it.
+    ``adj``: their adjacency matrix, where the caller has it.
 
     A point x of the wall of i and j belongs to their shared face unless a third bubble
     k has a smaller power there: |x-p_k|² - r_k² < |x-p_i|² - r_i² (= that of j on the
@@ -135,21 +97,8 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None,
     spring can push them apart.
     """
     n_b = len(r)
-    asked = len(i) if subset is None else len(subset)
-    use_power = triples is not None or third == "power" or (
-        third == "auto" and _wants_power(n_b, asked, len(i)))
-    if use_power and triples is None:
-        # the triangulation is of every bubble in a contact, whichever pairs are asked about
-        in_contact = np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=n_b))
-        triples = power_triples(p, r, i, j, in_contact)
     i_all, j_all = i, j
     if subset is not None:
-        if triples is not None:                      # keep the subset's pairs, renumbered
-            q, k, adjacent = triples
-            where = np.full(len(i), -1)
-            where[subset] = np.arange(len(subset))
-            mine = where[q] >= 0
-            triples = (where[q[mine]], k[mine], adjacent[subset])
         i, j = i[subset], j[subset]
     m = len(i)
     normal, c, rho2 = wall_planes(p, r, i, j)
@@ -165,16 +114,11 @@ def _faces(p, r, i, j, subset, adj, third, areas: float | None, triples=None,
                                             count, tol, fraction)
     if m == 0:
         return done()
-    q = k = None
-    if triples is not None:
-        q, k, adjacent = triples
-        visible[~adjacent] = False            # no face in the power diagram at all
-    if q is None:
-        # third bubbles overlapping both: nonzeros of A[i] * A[j]
-        if adj is None:
-            adj = adjacency(i_all, j_all, n_b)
-        common = adj[i].multiply(adj[j]).tocoo()
-        q, k = common.row, common.col
+    # third bubbles overlapping both: nonzeros of A[i] * A[j]
+    if adj is None:
+        adj = adjacency(i_all, j_all, n_b)
+    common = adj[i].multiply(adj[j]).tocoo()
+    q, k = common.row, common.col
     if len(q) == 0:
         return done()
     u1, u2 = plane_basis(normal)
@@ -250,53 +194,10 @@ def _geometry(p, r, i, j, c, rho, faced, pairs, G, S, count, tol, fraction):
 
 
 def face_geometry(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
-                  subset: np.ndarray | None = None, adj=None, third: str = "auto",
-                  triples=None):
+                  subset: np.ndarray | None = None, adj=None):
     """(weights (m,) as face_weights gives them, FaceGeometry (cells.py)) of overlapping
     pairs (i, j), or of pairs ``subset``: every face measured exactly."""
-    _, share, geo = _faces(p, r, i, j, subset, adj, third, areas=1.0, triples=triples,
-                           geometry=True)
+    _, share, geo = _faces(p, r, i, j, subset, adj, areas=1.0, geometry=True)
     if subset is not None:
         i, j = i[subset], j[subset]
     return _weights(r, i, j, share, wall_planes(p, r, i, j)[2]), geo
-
-
-def power_triples(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
-                  points: np.ndarray | None = None, rings=None):
-    """Third bubbles that bound each pair's face, from the regular triangulation.
-
-    A pair (i, j) has a face only if it is an edge of the regular triangulation (the
-    power diagram's dual, see triangulation.py), and its face is bounded by the ring of
-    bubbles around that edge, so only those can cut its disk. ``rings``: the
-    triangulation's (e0, e1, third), as RegularTriangulation.rings() gives them; else it
-    is built here of ``points`` (default: the bubbles of the pairs), which must hold every
-    bubble that can cut the pairs' walls, so asking about a few pairs still needs the
-    whole foam's triangulation. Returns (pair index q, third bubble k, adjacent (m,) bool),
-    or None when qhull cannot triangulate (too few or degenerate points). Where points are
-    exactly cospherical (symmetric formations) qhull's triangulation can drop edges whose
-    faces have zero area; that is why small systems use the overlap graph
-    (POWER_MIN_BUBBLES).
-    """
-    if rings is None:
-        alive = (np.flatnonzero(np.bincount(np.concatenate([i, j]), minlength=len(r)))
-                 if points is None else points)
-        tri = RegularTriangulation(r)
-        if not tri.build(p, alive):
-            return None
-        rings = tri.rings()
-    e0, e1, third = rings
-    n = len(r)
-    key = e0 * n + e1
-    # looked up in key order, so that the search walks the pairs once
-    by_key = np.argsort(key, kind="stable")
-    key, third = key[by_key], third[by_key]
-    pair_key = i * n + j                     # sorted (i, j) as the finder makes them
-    order = np.argsort(pair_key) if np.any(np.diff(pair_key) < 0) else None
-    sorted_pairs = pair_key if order is None else pair_key[order]
-    at = np.minimum(np.searchsorted(sorted_pairs, key), len(pair_key) - 1)
-    hit = sorted_pairs[at] == key
-    q = at[hit] if order is None else order[at[hit]]
-    k = third[hit]
-    adjacent = np.zeros(len(i), bool)
-    adjacent[q] = True                       # every edge of a triangle has a third
-    return q, k, adjacent

@@ -1,5 +1,5 @@
-"""The regular triangulation kept across steps (walls/triangulation.py) and the finder's
-incremental decisions built on it: both must equal what a fresh computation gives."""
+"""The finder's incremental decisions and its compiled face kernel (walls/kernels.py):
+both must equal what a fresh numpy computation gives (walls/faces.py)."""
 import numpy as np
 import pytest
 
@@ -8,21 +8,15 @@ from foamcli.sim.contacts import ContactFinder
 from foamcli.sim.solver import FoamSolver
 from foamcli.sim.model import initial_state
 from foamcli.sim.springs import SpringSet
-from foamcli.walls.faces import face_weights
-from foamcli.walls.triangulation import RegularTriangulation
+from foamcli.walls.faces import face_geometry, face_weights
 from conftest import scene
-
-
-def ring_set(tri):
-    e0, e1, third = tri.rings()
-    return set(zip(e0.tolist(), e1.tolist(), third.tolist()))
 
 
 @pytest.fixture(scope="module")
 def settling_foam():
     """Positions of a 400-bubble foam over steps 40-100 of settling (it still rearranges)."""
     model = build_model(scene("""
-        simulation: {gravity: false, stiffness: 50}
+        simulation: {gravity: false, stiffness: 50, volume: free-radius}
         foam: [{count: 400, radius: [0.04, 0.06], seed: 2}]
     """))
     state, solver = initial_state(model), FoamSolver(model)
@@ -32,44 +26,6 @@ def settling_foam():
         if step >= 40:
             frames.append(state.p.copy())
     return model.radii, frames
-
-
-def test_flipped_triangulation_is_the_one_qhull_builds(settling_foam):
-    """Step by step, the triangulation repaired by flips has the same edges and rings as
-    one built from scratch with the same ghosts, and it was repaired (flips), not just
-    built again. (Ghosts elsewhere may change triangles whose power vertex lies outside
-    the spheres, which bound no face.)"""
-    r, frames = settling_foam
-    points = np.arange(len(r))
-    kept = RegularTriangulation(r)
-    for p in frames:
-        assert kept.update(p, points)
-        fresh = RegularTriangulation(r)
-        assert fresh.build(p, points, ghosts=kept.ghosts)
-        assert ring_set(kept) == ring_set(fresh)
-    assert kept.flips > 20
-    assert kept.builds < len(frames) // 4, kept.why
-
-
-def test_a_bubble_without_a_power_cell_is_tracked():
-    """A small bubble deep between large ones has no cell (no vertex of the triangulation);
-    moved out from between them it gets one, and the kept triangulation notices."""
-    rng = np.random.default_rng(1)
-    p = rng.uniform(-0.2, 0.2, (200, 3))
-    r = np.full(200, 0.05)
-    p[0], r[0] = (p[1] + p[2]) / 2, 0.005                 # between two others, tiny
-    points = np.arange(200)
-    tri = RegularTriangulation(r)
-    tri.build(p, points)
-    assert 0 in tri.redundant
-    for step in range(1, 30):
-        p[0] = (p[1] + p[2]) / 2 + step * 0.004 * np.array([1.0, 0.5, 0.2])
-        assert tri.update(p, points)
-        fresh = RegularTriangulation(r)
-        assert fresh.build(p, points, ghosts=tri.ghosts)
-        assert ring_set(tri) == ring_set(fresh)
-        assert (0 in tri.redundant) == (0 in fresh.redundant)
-    assert 0 not in tri.redundant
 
 
 def test_incremental_face_weights_equal_fresh_ones(settling_foam):
@@ -88,7 +44,6 @@ def test_incremental_face_weights_equal_fresh_ones(settling_foam):
         i, j = finder.neighbours.overlapping(p, alive)
         fresh = face_weights(p, r, i, j)
         np.testing.assert_allclose(finder._weights, fresh, rtol=0, atol=1e-12)
-    assert finder._triangulation.flips > 0
     assert finder.visibility_evaluations == 25
 
 
@@ -117,22 +72,69 @@ def test_springs_with_carried_near_scan_equal_fresh_ones(settling_foam):
     assert carried > 5
 
 
-def test_walls_decided_in_parts_equal_one_pass(settling_foam, monkeypatch):
-    """From VISIBILITY_PARALLEL_MIN walls on, the finder decides them in one part per core
-    (walls/faces.face_weights_in_parts): every weight must be the one a single pass gives
-    (to rounding: a batch is padded to its own widest face, so sums run another way)."""
-    from foamcli import parallel
-    from foamcli.walls import faces
+KERNEL_CASES = {
+    "settling foam": None,                                        # the fixture's foam
+    "crowded random": (14, 0.06, 0.03, 0.05),                     # (n, spread, r_min, r_max)
+    "unequal random": (200, 0.2, 0.015, 0.06),
+}
+
+
+@pytest.mark.parametrize("case", sorted(KERNEL_CASES))
+def test_the_compiled_face_kernel_is_the_numpy_reference(case, settling_foam):
+    """walls/kernels.decide_faces against walls/faces.py (the same computation in numpy
+    batches) on random foams: the same visible walls, weights and face geometry to 1e-12
+    relative; on one thread and on two, bit for bit."""
+    import numba
+    from foamcli.walls.faces import FACE_RAMP, VISIBILITY_SLACK
+    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, overlap_graph
+    from foamcli.sim.neighbours import NeighbourList
+    if KERNEL_CASES[case] is None:
+        r, frames = settling_foam
+        p = frames[-1]
+    else:
+        n, spread, lo, hi = KERNEL_CASES[case]
+        rng = np.random.default_rng(len(case))
+        p, r = rng.uniform(-spread, spread, (n, 3)), rng.uniform(lo, hi, n)
+    i, j = NeighbourList(r).overlapping(p, np.ones(len(r), bool))
+    indptr, indices = overlap_graph(i, j, len(r))
+    results = []
+    for threads in (1, 2):
+        numba.set_num_threads(threads)
+        out = [np.full(len(i), np.nan) for _ in range(8)]
+        decide_faces(p, r, i, j, np.arange(len(i)), indptr, indices, VISIBILITY_SLACK, FACE_RAMP,
+                     True, np.full(len(i), -1), *out, LENS_NODES, LENS_WEIGHTS, 8)
+        results.append(out)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    for a, b in zip(*results):
+        np.testing.assert_array_equal(a, b)
+    weight, area, h_i, h_j, omega_i, omega_j, lens, dist = results[0]
+    ref_weight, geo = face_geometry(p, r, i, j)
+    np.testing.assert_array_equal(weight > 0, face_weights(p, r, i, j) > 0)     # the decisions
+    for got, want in ((weight, ref_weight), (area, geo.area), (omega_i, geo.omega_i),
+                      (omega_j, geo.omega_j), (lens, geo.lens), (h_i, geo.h_i), (h_j, geo.h_j)):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+    assert 0 < np.count_nonzero(weight) < len(i) and 0 < np.count_nonzero((weight > 0) & (weight < 1))
+
+
+def test_the_kernel_s_cached_killers_change_no_decision(settling_foam):
+    """Each pair's last hiding bubble is tried first: deciding again with the killers of a
+    decision at other positions gives what deciding afresh gives."""
+    from foamcli.walls.faces import FACE_RAMP, VISIBILITY_SLACK
+    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, overlap_graph
+    from foamcli.sim.neighbours import NeighbourList
     r, frames = settling_foam
-    p = frames[-1]
-    alive = np.ones(len(r), bool)
-    monkeypatch.setattr(parallel, "threads", lambda: 3)          # uneven parts, any machine
-    monkeypatch.setattr(faces, "VISIBILITY_PARALLEL_MIN", 10)
-    finder = ContactFinder(r)
-    finder.springs(p, alive)
-    i, j = finder.neighbours.overlapping(p, alive)
-    assert len(i) > 1000
-    np.testing.assert_allclose(finder._weights, face_weights(p, r, i, j), rtol=0, atol=1e-12)
+    i, j = NeighbourList(r).overlapping(frames[-1], np.ones(len(r), bool))
+    indptr, indices = overlap_graph(i, j, len(r))
+
+    def decide(p, killers):
+        out = [np.empty(len(i)) for _ in range(8)]
+        decide_faces(p, r, i, j, np.arange(len(i)), indptr, indices, VISIBILITY_SLACK, FACE_RAMP,
+                     False, killers, *out, LENS_NODES, LENS_WEIGHTS, 8)
+        return out[0]
+    killers = np.full(len(i), -1)
+    decide(frames[0], killers)                      # killers of another state
+    assert np.count_nonzero(killers >= 0) > len(i) // 4
+    np.testing.assert_array_equal(decide(frames[-1], killers), decide(frames[-1], np.full(len(i), -1)))
 
 
 def test_a_foam_moved_as_a_whole_decides_no_wall_again(settling_foam):

@@ -1,0 +1,326 @@
+"""The walls' hot loop, compiled (numba): one pass per pair decides its face.
+
+For each pair (i, j) of overlapping bubbles it finds the third bubbles that cut the wall's
+disk (those overlapping both, from the overlap graph's sorted rows), decides whether any
+of the disk is left (the active-set test of disk.disk_meets_halfplanes), and measures what
+is left: its share of the disk, the solid angles it subtends from both centres and the
+lens of its curved wall (disk.boundary, solid_angle, lens_volume). The numpy functions of
+disk.py and faces.py are the same computation in batches; the tests hold this kernel to
+them. Compiled once per machine (cache=True, in numba's cache folder).
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+LENS_NODES, LENS_WEIGHTS = np.polynomial.legendre.leggauss(8)   # Gauss-Legendre, 8 points
+
+
+@nb.njit(cache=True, inline="always")
+def _smoothstep(x):
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+@nb.njit(cache=True)
+def _meets(gx, gy, S, w, rho, tol, yx, yy):
+    """disk.disk_meets_halfplanes for one disk: lines (gx, gy, S)[:w], sorted deepest
+    first; yx, yy: scratch of at least 1 + 2w + w(w-1)/2."""
+    k = 4
+    while True:
+        k = min(k, w)
+        count = 1 + 2 * k + k * (k - 1) // 2
+        yx[0] = 0.0
+        yy[0] = 0.0
+        for l in range(k):
+            fx, fy = gx[l] * S[l], gy[l] * S[l]
+            t = math.sqrt(max(rho * rho - S[l] * S[l], 0.0))
+            yx[1 + l], yy[1 + l] = fx + t * (-gy[l]), fy + t * gx[l]
+            yx[1 + k + l], yy[1 + k + l] = fx - t * (-gy[l]), fy - t * gx[l]
+        at = 1 + 2 * k
+        for a in range(k):
+            for c in range(a + 1, k):
+                det = gx[a] * gy[c] - gy[a] * gx[c]
+                if abs(det) > 1e-12:
+                    yx[at] = (S[a] * gy[c] - S[c] * gy[a]) / det
+                    yy[at] = (gx[a] * S[c] - gx[c] * S[a]) / det
+                else:
+                    yx[at] = 0.0
+                    yy[at] = 0.0
+                at += 1
+        cx, cy, ok_count = 0.0, 0.0, 0
+        for q in range(count):
+            worst = rho - math.sqrt(yx[q] * yx[q] + yy[q] * yy[q])
+            for l in range(k):
+                worst = min(worst, S[l] - (yx[q] * gx[l] + yy[q] * gy[l]))
+            if worst >= -tol:
+                cx += yx[q]
+                cy += yy[q]
+                ok_count += 1
+        if ok_count == 0:
+            return False
+        cx /= ok_count
+        cy /= ok_count
+        room = rho - math.sqrt(cx * cx + cy * cy)
+        for l in range(w):
+            room = min(room, S[l] - (cx * gx[l] + cy * gy[l]))
+        if room >= -tol or k >= w:
+            return True
+        k *= 2
+
+
+@nb.njit(cache=True)
+def _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order):
+    """disk.boundary for one disk: each line's piece [lo, hi] (0, 0: none); returns the
+    angle of the circle left. starts, ends, order: scratch of at least 2w."""
+    for l in range(w):
+        alx, aly = -gy[l], gx[l]
+        fx, fy = gx[l] * S[l], gy[l] * S[l]
+        half = math.sqrt(max(rho * rho - S[l] * S[l], 0.0))
+        top, bottom = half, -half
+        dropped = not abs(S[l]) < rho
+        for m in range(w):
+            if m == l:
+                continue
+            c = alx * gx[m] + aly * gy[m]
+            e = S[m] - (fx * gx[m] + fy * gy[m])
+            if c > 1e-12:
+                top = min(top, e / c)
+            elif c < -1e-12:
+                bottom = max(bottom, e / c)
+            else:
+                if e < -tol:
+                    dropped = True
+                if abs(e) <= tol and gx[l] * gx[m] + gy[l] * gy[m] > 0.0 and m < l:
+                    dropped = True                 # the same line given twice
+        if dropped or not top > bottom:
+            lo[l], hi[l] = 0.0, 0.0
+        else:
+            lo[l], hi[l] = bottom, top
+    # the arcs: the circle less the union of the caps the lines cut off
+    two_pi = 2.0 * math.pi
+    for l in range(w):
+        phi = math.atan2(gy[l], gx[l])
+        alpha = math.acos(min(max(S[l] / rho, -1.0), 1.0))
+        a = (phi - alpha) % two_pi
+        b = a + 2.0 * alpha
+        starts[2 * l], ends[2 * l] = a, min(b, two_pi)
+        starts[2 * l + 1], ends[2 * l + 1] = 0.0, max(b - two_pi, 0.0)
+    # sorted by start (insertion: stable, and a handful of arcs)
+    for q in range(2 * w):
+        order[q] = q
+        at = q
+        while at > 0 and starts[order[at - 1]] > starts[q]:
+            order[at] = order[at - 1]
+            at -= 1
+        order[at] = q
+    covered, reach = 0.0, 0.0
+    for t in range(2 * w):
+        q = order[t]
+        covered += max(ends[q] - max(starts[q], reach), 0.0)
+        reach = max(reach, ends[q])
+    return two_pi - min(covered, two_pi)
+
+
+@nb.njit(cache=True)
+def _solid_angle(S, lo, hi, w, arc, h, radius):
+    """disk.solid_angle for one disk seen from height h over its centre."""
+    sh = 1.0 if h >= 0.0 else -1.0
+    ah = abs(h)
+    inside = True
+    lines = 0.0
+    for l in range(w):
+        if S[l] < 0.0:
+            inside = False
+        a = max(abs(S[l]), 1e-300)
+        ss = 1.0 if S[l] >= 0.0 else -1.0
+        t1, t0 = hi[l], lo[l]
+        lines += ss * (math.atan(ah * t1 / (a * math.sqrt(t1 * t1 + a * a + ah * ah)))
+                       - math.atan(ah * t0 / (a * math.sqrt(t0 * t0 + a * a + ah * ah))))
+    return sh * 2.0 * math.pi * (1.0 if inside else 0.0) - (h / radius) * arc - sh * lines
+
+
+@nb.njit(cache=True, inline="always")
+def _lens_G(r2, kappa, rho):
+    """∫_0^r height(s) s ds of disk.lens_volume, at r² = r2."""
+    q = (kappa * rho) ** 2
+    if q < 1e-4:
+        return kappa * (rho * rho * r2 / 4 - r2 * r2 / 8) + kappa ** 3 * (rho ** 4 * r2 / 16 - r2 ** 3 / 48)
+    x = min(kappa * kappa * r2, 1.0)
+    return (-math.expm1(1.5 * math.log1p(-x)) / 3 - math.sqrt(1.0 - q) * x / 2) / kappa ** 3
+
+
+@nb.njit(cache=True)
+def _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights):
+    """disk.lens_volume for one disk."""
+    total = _lens_G(rho * rho, kappa, rho) * arc
+    for l in range(w):
+        mid, half = 0.5 * (hi[l] + lo[l]), 0.5 * (hi[l] - lo[l])
+        for q in range(len(nodes)):
+            tau = mid + half * nodes[q]
+            r2 = S[l] * S[l] + tau * tau
+            total += weights[q] * half * S[l] * _lens_G(r2, kappa, rho) / max(r2, 1e-300)
+    return total
+
+
+@nb.njit(cache=True, parallel=True)
+def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geometry, killer,
+                 weight, area, h_i, h_j, omega_i, omega_j, lens, dist, nodes, weights, parts):
+    """For the pairs ``subset`` of (pi, pj): face weights (faces.face_weights) into
+    ``weight`` and, with ``geometry``, their FaceGeometry fields (cells.py) into area, h_i,
+    h_j, omega_i, omega_j, lens, dist (all indexed like subset). Third bubbles come from
+    the overlap graph (indptr, indices: CSR, sorted rows). ``killer`` (indexed like the
+    pairs): a third bubble that hid each pair's wall when it was last decided (-1: none),
+    tried first, and updated: most overlapping pairs are hidden, and mostly by the same
+    bubble from one step to the next. Each thread works through its share of the pairs
+    with scratch arrays of its own, sized by the graph's widest row. nodes, weights: the
+    Gauss-Legendre rule of the lens integral; parts: how many shares to deal out (a few
+    per thread)."""
+    width = 1
+    for b in range(len(indptr) - 1):
+        width = max(width, indptr[b + 1] - indptr[b])
+    parts = max(1, min(len(subset), parts))
+    for part in nb.prange(parts):
+        gx = np.empty(width)
+        gy = np.empty(width)
+        S = np.empty(width)
+        lo = np.empty(width)
+        hi = np.empty(width)
+        yx = np.empty(1 + 2 * width + width * (width - 1) // 2)
+        yy = np.empty_like(yx)
+        starts = np.empty(2 * width)
+        ends = np.empty(2 * width)
+        order = np.empty(2 * width, np.int64)
+        first = part * len(subset) // parts
+        last = (part + 1) * len(subset) // parts
+        for t in range(first, last):
+            q = subset[t]
+            killer[q] = _decide_one(p, r, pi[q], pj[q], indptr, indices, slack, face_ramp,
+                                    geometry, killer[q], t, weight, area, h_i, h_j, omega_i,
+                                    omega_j, lens, dist, gx, gy, S, lo, hi, yx, yy, starts,
+                                    ends, order, nodes, weights)
+
+
+@nb.njit(cache=True, inline="always")
+def _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz):
+    """Third bubble k's half-plane in the wall's plane: (g1, g2, s) with the wall's
+    points z = c n + a u + b v where k has the smaller power at 2 (a, b)·(g1, g2)... as
+    faces._faces: 2 z·e <= |e|² - r_k² + r_i², e = p_k - p_i."""
+    ex, ey, ez = p[k, 0] - p[i, 0], p[k, 1] - p[i, 1], p[k, 2] - p[i, 2]
+    g1 = 2.0 * (ux * ex + uy * ey + uz * ez)
+    g2 = 2.0 * (vx * ex + vy * ey + vz * ez)
+    s = ex * ex + ey * ey + ez * ez - r[k] * r[k] + r[i] * r[i] - 2.0 * c * (nx * ex + ny * ey + nz * ez)
+    return g1, g2, s
+
+
+@nb.njit(cache=True)
+def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, killer, t, weight,
+                area, h_i, h_j, omega_i, omega_j, lens, dist, gx, gy, S, lo, hi, yx, yy,
+                starts, ends, order, nodes, weights):
+    """decide_faces for the pair (i, j), into row t; returns the bubble that hides its
+    wall (-1: none)."""
+    dx, dy, dz = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], p[j, 2] - p[i, 2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    safe = max(d, 1e-12)
+    nx, ny, nz = dx / safe, dy / safe, dz / safe
+    if d < 1e-12:
+        nx, ny, nz = 1.0, 0.0, 0.0
+    c = (r[i] * r[i] - r[j] * r[j] + d * d) / (2.0 * safe)
+    rho2 = r[i] * r[i] - c * c
+    weight[t] = 0.0
+    if geometry:
+        area[t], omega_i[t], omega_j[t], lens[t] = 0.0, 0.0, 0.0, 0.0
+        h_i[t], h_j[t], dist[t] = c, d - c, d
+    if rho2 <= 0.0:
+        return -1                                  # one sphere holds the other: no face
+    rho = math.sqrt(rho2)
+    # the plane's basis, as walls.planes.plane_basis
+    hx, hy, hz = (1.0, 0.0, 0.0) if abs(nx) < 0.9 else (0.0, 1.0, 0.0)
+    ux, uy, uz = ny * hz - nz * hy, nz * hx - nx * hz, nx * hy - ny * hx
+    un = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / un, uy / un, uz / un
+    vx, vy, vz = ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux
+    scale = r[i] + r[j]
+    if killer >= 0:                                # the bubble that hid the wall last time
+        g1, g2, s = _line(p, r, i, killer, c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
+        gn = math.sqrt(g1 * g1 + g2 * g2)
+        if (s < 0.0) if gn < 1e-12 * scale else (s / gn <= -rho):
+            return killer
+    # the third bubbles: the sorted rows of i and j merged
+    a, a1, b, b1 = indptr[i], indptr[i + 1], indptr[j], indptr[j + 1]
+    w = 0
+    while a < a1 and b < b1:
+        ka, kb = indices[a], indices[b]
+        if ka < kb:
+            a += 1
+            continue
+        if kb < ka:
+            b += 1
+            continue
+        k = ka
+        a += 1
+        b += 1
+        if k == i or k == j:
+            continue
+        g1, g2, s = _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
+        gn = math.sqrt(g1 * g1 + g2 * g2)
+        if gn < 1e-12 * scale:                     # k on the line through i and j
+            if s < 0.0:
+                return k
+            continue
+        dd = s / gn
+        if dd <= -rho:                             # this half-plane misses the disk: hidden
+            return k
+        if dd < rho:
+            # sorted deepest cut first (insertion: few lines, and stable)
+            at = w
+            while at > 0 and S[at - 1] > dd:
+                gx[at], gy[at], S[at] = gx[at - 1], gy[at - 1], S[at - 1]
+                at -= 1
+            gx[at], gy[at], S[at] = g1 / gn, g2 / gn, dd
+            w += 1
+    tol = slack * scale
+    if w > 0 and not _meets(gx, gy, S, w, rho, tol, yx, yy):
+        return -1
+    arc = _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order)
+    covered = 0.5 * rho2 * arc
+    for l in range(w):
+        covered += 0.5 * S[l] * (hi[l] - lo[l])
+    share = min(max(covered / (math.pi * rho2), 0.0), 1.0)
+    weight[t] = _smoothstep(share * rho2 / (face_ramp * min(r[i], r[j]) ** 2))
+    if geometry:
+        area[t] = share * math.pi * rho2
+        omega_i[t] = _solid_angle(S, lo, hi, w, arc, c, r[i])
+        omega_j[t] = _solid_angle(S, lo, hi, w, arc, d - c, r[j])
+        kappa = abs(r[i] - r[j]) / (r[i] * r[j])
+        lens[t] = _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights)
+    return -1
+
+
+def overlap_graph(i: np.ndarray, j: np.ndarray, n: int):
+    """The CSR rows (indptr (n+1,), indices) of the graph of pairs (i, j) (sorted by
+    (i, j), as the finder keeps them), each row sorted."""
+    return _overlap_graph(np.asarray(i, np.int64), np.asarray(j, np.int64), n)
+
+
+@nb.njit(cache=True)
+def _overlap_graph(i, j, n):
+    # pairs sorted by (i, j): row b holds first the pairs (a, b) with a < b in order of a
+    # (the pairs as j), then the pairs (b, c) in order of c (as i): a counting sort
+    indptr = np.zeros(n + 1, np.int64)
+    for q in range(len(i)):
+        indptr[i[q] + 1] += 1
+        indptr[j[q] + 1] += 1
+    for b in range(n):
+        indptr[b + 1] += indptr[b]
+    fill = indptr[:-1].copy()
+    indices = np.empty(2 * len(i), np.int64)
+    for q in range(len(i)):              # as j: in order of i, so a row's smaller ones first
+        indices[fill[j[q]]] = i[q]
+        fill[j[q]] += 1
+    for q in range(len(i)):              # as i: in order of j
+        indices[fill[i[q]]] = j[q]
+        fill[i[q]] += 1
+    return indptr, indices
