@@ -58,9 +58,10 @@ def test_explicit_method_fails_where_the_grid_says(report):
     rows = report["stability"]["sweeps"]["stiffness k_s h²/m"]
     by = {r["value"]: r["cells"] for r in rows}
     # symplectic Euler is stable for h·omega < 2, i.e. small k_s h²/m, and not far beyond
-    assert by[0.01]["symplectic"] == "survived"
-    assert all(by[s]["symplectic"] in ("NaN", "energy grew") for s in by if s >= 100)
-    assert all(cells["BE clamped"] == "survived" for cells in by.values())
+    assert by[0.01]["symplectic"] == "stable"
+    assert all(by[s]["symplectic"] == "blew apart" for s in by if s >= 1)
+    assert all(cells["BE clamped"] == "stable" for cells in by.values())
+    assert set(report["stability"]["criteria"]) == set(report["stability"]["outcomes"])
     outcomes = set(report["stability"]["outcomes"])
     for sweep in report["stability"]["sweeps"].values():
         for row in sweep:

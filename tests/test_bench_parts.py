@@ -43,3 +43,58 @@ def test_all_pairs_are_the_overlapping_ones():
     brute = {(a, b) for a in range(300) for b in range(a + 1, 300)
              if alive[a] and alive[b] and np.linalg.norm(p[a] - p[b]) < radii[a] + radii[b]}
     assert set(zip(i.tolist(), j.tolist())) == brute and len(brute) > 100
+
+
+# -- stability verdicts: one case that produces each --------------------------------
+
+def _verdict(count=8, crowd=0.6, ratio=1.0, k_s=40.0, h=0.01, steps=100, v0=None, **variant):
+    from foamcli.bench import stability as st
+    from foamcli.scene.schema import defaults
+    pos, radii = st.cluster(count, crowd, ratio)
+    damping = defaults()["simulation"]["damping"]
+    model = st.make_model(pos, radii, k_s, h, steps, damping=damping, **variant)
+    if v0 is not None:
+        model.v0[:] = v0
+    refs = {rule: st.reference(pos, radii, k_s, h, steps, rule, damping) for rule in ("walls", "overlap")}
+    return st.judge(st.run_case(model, steps), refs[variant.get("contacts", "walls")])
+
+
+def test_a_crowded_cluster_under_backward_euler_is_stable():
+    assert _verdict() == ("stable", "")
+
+
+def test_symplectic_euler_past_its_limit_blows_apart():
+    m = float(__import__("foamcli.sim.model", fromlist=["default_mass"]).default_mass(0.05))
+    verdict, why = _verdict(k_s=100 * m / 0.01 ** 2, integrator="symplectic-euler")
+    assert verdict == "blew apart" and "diverged" in why
+
+
+def test_symplectic_euler_at_its_edge_tears_the_cluster_where_the_reference_holds():
+    verdict, why = _verdict(integrator="symplectic-euler")       # k h²/m = 6, h·omega ~ 2.5
+    assert verdict == "blew apart"
+    assert "piece" in why or "speed the start" in why
+
+
+def test_the_exact_jacobian_of_a_crowded_cluster_fails_the_solver():
+    verdict, why = _verdict(jacobian="exact")
+    assert verdict == "solver failed" and "CG" in why
+
+
+def test_backward_euler_damps_out_a_cluster_from_one_point_that_a_finer_step_keeps_moving():
+    verdict, why = _verdict(crowd=0.0)
+    assert verdict == "over-damped" and "e-folds" in why
+
+
+def test_a_non_finite_start_is_nan():
+    """(The implicit solve reports such a start as a failed solve, with reason: CG cannot
+    converge on an infinite right-hand side. The explicit step has no solve to fail.)"""
+    verdict, why = _verdict(v0=np.array([np.inf, 0.0, 0.0]), steps=3, integrator="symplectic-euler")
+    assert verdict == "NaN" and "NaN or infinite" in why
+
+
+def test_pieces_count_the_components_of_overlapping_spheres():
+    from foamcli.bench.stability import pieces
+    radii = np.full(5, 0.05)
+    p = np.array([[0, 0, 0], [0.09, 0, 0], [0.18, 0, 0], [1, 0, 0], [5, 5, 5]], float)
+    assert pieces(p, radii) == 3
+    assert pieces(p * 1.2, radii) == 5          # 0.108 apart: no longer overlapping

@@ -106,9 +106,13 @@ def accuracy_tables(a) -> str:
 def stability_tables(s) -> str:
     parts = []
     for name, rows in s["sweeps"].items():
-        parts.append(f"**{name}** ({s['steps']} steps)\n")
+        steps = sorted({r.get("steps", s["steps"]) for r in rows})
+        parts.append(f"**{name}** ({' / '.join(map(str, steps))} steps each)\n")
         parts.append(_table([name] + s["variants"],
                             [[r["value"]] + [r["cells"].get(v, "–") for v in s["variants"]] for r in rows]))
+    if s.get("criteria"):
+        parts.append("Verdicts, tried in this order (the first that holds):\n\n" + "\n".join(
+            f"- *{v}*: {s['criteria'][v]}" for v in reversed(s["outcomes"])))
     return "\n\n".join(parts)
 
 
@@ -221,8 +225,9 @@ def plot(report, folder: str, relative_to: str | None):
                               for v in s["variants"]] for r in rows], float)
             grid[grid < 0] = np.nan
             fig, ax = plt.subplots(figsize=(6, 0.5 + 0.4 * len(rows)))
-            cmap = matplotlib.colors.ListedColormap(["#4caf50", "#ffb300", "#e65100", "#b71c1c"])
-            ax.imshow(grid, cmap=cmap, vmin=-0.5, vmax=3.5, aspect="auto")
+            colours = ["#4caf50", "#ffb300", "#e65100", "#8e24aa", "#b71c1c"][:len(s["outcomes"])]
+            cmap = matplotlib.colors.ListedColormap(colours)
+            ax.imshow(grid, cmap=cmap, vmin=-0.5, vmax=len(colours) - 0.5, aspect="auto")
             ax.set_xticks(range(len(s["variants"])), s["variants"], rotation=30, ha="right", fontsize=7)
             ax.set_yticks(range(len(rows)), [_fmt(r["value"]) for r in rows], fontsize=7)
             ax.set_ylabel(name, fontsize=7)
