@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench settle gallery references clean
+.PHONY: demo test bench gallery references clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,12 +23,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q -e '.[test,bench]'
-	$(BIN)/foamsim bench --markdown docs/bench.md --plots docs/bench --csv docs/bench
-
-# the 100,000-bubble bench foam takes hours to settle: on, in sittings (resumable)
-MINUTES ?= 60
-settle: $(STAMP)
-	$(BIN)/foamsim bench --settle-more $(MINUTES)
+	$(BIN)/foamsim bench --markdown docs/bench.md --plots docs/bench --csv docs/bench --readme README.md
 
 gallery: $(STAMP)
 	$(BIN)/python tools/make_gallery.py

@@ -184,40 +184,26 @@ def doctor():
 
 
 @main.command()
-@click.option("--quick", is_flag=True, help="Small sizes only (for CI).")
+@click.option("--quick", is_flag=True, help="Small sizes, few steps, one run each (for CI).")
 @click.option("--section", "sections", multiple=True,
-              type=click.Choice(["timing", "accuracy", "stability"]),
+              type=click.Choice(["timing", "accuracy", "stability", "library"]),
               help="Run only these sections (repeatable).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON document instead of tables.")
 @click.option("--csv", "csv_dir", type=click.Path(file_okay=False), help="Write CSV tables here.")
 @click.option("--markdown", "md_file", type=click.Path(dir_okay=False), help="Write a Markdown report.")
 @click.option("--plots", "plot_dir", type=click.Path(file_okay=False), help="Write PNG figures here.")
+@click.option("--readme", "readme", type=click.Path(dir_okay=False, exists=True),
+              help="Rewrite this file's marked bench block (README.md) from the report.")
 @click.option("--size", "sizes", multiple=True, type=click.IntRange(min=1), metavar="N",
               help="Time only foams of N bubbles (repeatable; the timing section).")
-@click.option("--settle-more", "settle_minutes", type=click.FloatRange(min=0.0, min_open=True),
-              metavar="MINUTES", help="Only settle the 100,000-bubble bench foam on, for this long "
-              "(it takes hours: resumable, with a checkpoint every 10 steps), then exit.")
-def bench(quick, sections, as_json, csv_dir, md_file, plot_dir, sizes, settle_minutes):
-    """Timing tables, error against run time, and a stability report."""
-    if settle_minutes is not None and (quick or sections or csv_dir or md_file or plot_dir or sizes):
-        raise click.UsageError("--settle-more only settles the large bench foam; "
-                               "run the report without it")
-
+def bench(quick, sections, as_json, csv_dir, md_file, plot_dir, readme, sizes):
+    """Timing tables, error against run time, a stability report, and every shipped
+    scene rendered end to end."""
     def body():
-        if settle_minutes is not None:
-            from .bench.timing import settle_more
-            done = settle_more(settle_minutes, echo=None if as_json else click.echo)
-            if as_json:
-                click.echo(json.dumps(done, indent=1))
-                return
-            for r in done:
-                click.echo(f"{r['bubbles']} bubbles: steps {r['from_step']} to {r['to_step']}, "
-                           + ("settled" if r["settled"] else "not settled yet"))
-            return
-        from .bench.runner import run_bench
-        run_bench(quick=quick, sections=sections or ("timing", "accuracy", "stability"),
-                  as_json=as_json, csv_dir=csv_dir, md_file=md_file, plot_dir=plot_dir,
-                  echo=click.echo, sizes=list(sizes) or None)
+        from .bench.runner import SECTIONS, run_bench
+        run_bench(quick=quick, sections=sections or SECTIONS, as_json=as_json, csv_dir=csv_dir,
+                  md_file=md_file, plot_dir=plot_dir, echo=click.echo,
+                  sizes=list(sizes) or None, readme=readme)
     _run(body)
 
 

@@ -13,6 +13,8 @@ each frame's walls are decided for its positions by a contact finder of their ow
 from __future__ import annotations
 
 import os
+import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Iterator
 
@@ -174,35 +176,41 @@ def _trajectory_frames(tr, frames: list[int], fps: float, target):
 
 # -- walls → drawing → encoding ----------------------------------------------------------------
 
-def run_render(job: RenderJob, progress: bool = False, ctx=None) -> list[int]:
-    """Draw and write the job's frames; returns the frame indices drawn."""
+def run_render(job: RenderJob, progress: bool = False, ctx=None,
+               stages: dict | None = None) -> list[int]:
+    """Draw and write the job's frames; returns the frame indices drawn. ``stages``, if
+    given, gets the seconds spent in each stage added to it: "simulate" (the states and
+    their walls' pairs), "draw" (walls packed and drawn, pixels read back) and "encode"
+    (frames handed to the writer, and its closing)."""
+    clock = _StageClock(stages)
     todo = list(job.frames)
     if job.fmt == "png" and job.skip_existing:
         todo = [f for f in todo if not os.path.exists(frame_path(job.output, f))]
     if not todo:
         return []
-    from .render.context import describe, make_context
+    from .render.context import make_context
     ctx = ctx or make_context()
-    info = describe(ctx)
-    limit = min(info["max_renderbuffer_size"] or 16384, info["max_texture_size"] or 16384)
-    if max(job.width, job.height) > limit:
-        raise LimitError(f"{job.width}x{job.height} is larger than this GL's maximum "
-                         f"framebuffer size {limit}", job.scene.path, key="render.width")
+    check_gl_size(job, ctx)
     drawn: list[int] = []
     writer = None
     try:
         # the encoder starts only when there is a frame for it (no ffmpeg for PNGs at all)
-        writer = open_writer(job.fmt, job.output, job.width, job.height, job.fps, job.crf)
+        with clock("encode"):
+            writer = open_writer(job.fmt, job.output, job.width, job.height, job.fps, job.crf)
         draw = None
         bar = Progress(f"rendering {os.path.basename(job.output)}", len(todo), enabled=progress)
-        for frame in frame_states(job, todo):
-            if draw is None:
-                draw = _Drawing(job, ctx, frame)
-            writer.write(frame.index, draw(frame))
+        for frame in clock.timed("simulate", frame_states(job, todo)):
+            with clock("draw"):
+                if draw is None:
+                    draw = _Drawing(job, ctx, frame)
+                image = draw(frame)
+            with clock("encode"):
+                writer.write(frame.index, image)
             drawn.append(frame.index)
             bar(len(drawn))
         bar.close()
-        writer.close()
+        with clock("encode"):
+            writer.close()
     except BaseException:
         if writer is not None:
             writer.abort()
@@ -210,17 +218,62 @@ def run_render(job: RenderJob, progress: bool = False, ctx=None) -> list[int]:
     return drawn
 
 
+def check_gl_size(job: RenderJob, ctx) -> None:
+    """Refuse a frame larger than this GL can draw (LimitError, exit 2)."""
+    from .render.context import describe
+    info = describe(ctx)
+    limit = min(info["max_renderbuffer_size"] or 16384, info["max_texture_size"] or 16384)
+    if max(job.width, job.height) > limit:
+        raise LimitError(f"{job.width}x{job.height} is larger than this GL's maximum "
+                         f"framebuffer size {limit}", job.scene.path, key="render.width")
+
+
+class _StageClock:
+    """Seconds per stage, added into a dict (or nothing, without one)."""
+
+    def __init__(self, stages: dict | None):
+        self.stages = stages
+
+    @contextmanager
+    def __call__(self, name: str):
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            if self.stages is not None:
+                self.stages[name] = self.stages.get(name, 0.0) + time.perf_counter() - t
+
+    def timed(self, name: str, items):
+        """``items``, the time spent producing each added to ``name``."""
+        it = iter(items)
+        while True:
+            with self(name):
+                try:
+                    item = next(it)
+                except StopIteration:
+                    return
+            yield item
+
+
+def scene_environment(job: RenderJob):
+    """The cube-map folder of the job's scene (render.environment), or None."""
+    from .render.environment import resolve_environment
+    return resolve_environment(job.scene.data["render"]["environment"], job.scene.path)
+
+
 class _Drawing:
     """The renderer of one job, made at its first frame (so that a scene pays only for the
-    shader features it uses), and each frame's walls packed for it."""
+    shader features it uses), and each frame's walls packed for it. ``environment``: the
+    cube map as a folder or as faces already read (default: the scene's)."""
 
-    def __init__(self, job: RenderJob, ctx, first: FrameState):
+    def __init__(self, job: RenderJob, ctx, first: FrameState, environment="scene"):
         from .render.draw import Renderer
-        from .render.environment import resolve_environment
         ren = job.scene.data["render"]
         self.camera = job.scene.data["camera"]
+        if environment == "scene":
+            environment = scene_environment(job)
         self.renderer = Renderer(ctx, job.width, job.height, samples=ren["samples"],
-                                 environment=resolve_environment(ren["environment"], job.scene.path),
+                                 environment=environment,
                                  smoke=bool(first.smoky.any()), walls=len(first.radii) > 1,
                                  wireframe=ren["wireframe"], surfaces=ren["surfaces"],
                                  curved=first.curvature is not None)

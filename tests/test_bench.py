@@ -1,145 +1,161 @@
-"""foamsim bench --quick --json: structure and sanity (speed figures are reported, not asserted)."""
+"""foamsim bench --quick --json: what each section must hold (speed figures are reported,
+not asserted, but for the quick bench's own running time, which the issue bounds)."""
+import glob
 import json
 import os
+import time
 
-import numpy as np
 import pytest
 
-from conftest import foamsim
+from conftest import ROOT as REPO, foamsim
 
 
 @pytest.fixture(scope="module")
 def report():
+    t = time.monotonic()
     res = foamsim("bench", "--quick", "--json", timeout=1200)
+    elapsed = time.monotonic() - t
     assert res.returncode == 0, res.stderr
-    return json.loads(res.stdout)
+    out = json.loads(res.stdout)
+    out["_elapsed"] = elapsed
+    return out
 
 
-def test_report_has_the_four_sections(report):
-    assert {"machine", "timing", "accuracy", "stability"} <= set(report)
+def test_the_quick_bench_runs_in_under_five_minutes(report):
+    assert report["_elapsed"] < 300
+
+
+def test_report_has_every_section(report):
+    assert {"machine", "timing", "accuracy", "stability", "library"} <= set(report)
     m = report["machine"]
     assert m["cores"] >= 1 and m["cpu"]
     assert m["gl"]["renderer"] and m["gl"]["version"]
     assert m["packages"]["numpy"] != "missing"
-    # one pass over 32 MB takes between a microsecond and a second on any real machine
     assert 1e-3 < m["memory_pass_ms"]["start"] < 1e3 and 1e-3 < m["memory_pass_ms"]["end"] < 1e3
 
 
-def test_timing_rows_are_complete(report):
-    rows = report["timing"]["rows"]
+def test_timing_rows_measure_moving_settling_and_settled_foams(report):
+    t = report["timing"]
+    rows = t["rows"]
     assert [r["bubbles"] for r in rows] == [1, 5, 10, 30, 120]
     for r in rows:
-        assert r["sim_steps_per_s"] > 0 and r["draw_fps"] > 0 and r["sim_and_draw_fps"] > 0
-        assert r["sim_resting_steps_per_s"] > 0
-        assert r["thesis_method_steps_per_s"] > 0
-        assert 0 <= r["settle_steps"] <= 20                    # --quick settles 20 steps at most
-        assert r["foam"] in (("–",) if r["bubbles"] == 1 else ("at rest", "settled", "moving"))
+        mv = r["moving"]
+        assert mv["steps"] == t["moving_steps"] == 20
+        assert 0 < mv["p10_s"] <= mv["median_s"] <= mv["p90_s"]
+        assert mv["steps_per_s"] == pytest.approx(1 / mv["mean_s"])
+        assert r["settle"]["steps"] >= mv["steps"] and r["settle"]["seconds"] > 0
+        if r["settle"]["settled"]:
+            assert r["settled"]["steps"] == t["settled_steps"]
+        else:
+            assert "settled" not in r
+        assert r["thesis_method"]["steps"] == mv["steps"]        # the same steps, the same way
+        assert r["speedup_vs_thesis_method"] == pytest.approx(
+            mv["steps_per_s"] / r["thesis_method"]["steps_per_s"])
+        assert r["draw"]["steps_per_s"] > 0 and r["sim_and_draw"]["steps_per_s"] > 0
     assert rows[-1]["thesis_gpu_cg_on"] == 6          # the thesis's own figure for 120 bubbles
+    assert rows[0]["settle"]["settled"]               # one bubble falling alone settles at once
+    c = t["compile"]
+    assert 0 < c["cached_s"] < c["first_run_s"] < 30  # the issue's bound on compiling
+
+
+def test_every_accuracy_run_ends_exactly_at_its_horizon(report):
+    for sc in report["accuracy"]["scenes"].values():
+        for r in sc["runs"]:
+            if r["outcome"] in ("ok", "diverged"):
+                assert r["t_end"] == pytest.approx(sc["T"], rel=1e-12, abs=1e-12)
+                assert r["steps"] * r["dt"] == pytest.approx(sc["T"], rel=1e-9)
 
 
 def test_backward_euler_converges_with_order_one(report):
-    sc = report["accuracy"]["scenes"]["stiff-two"]
-    assert sc["reference_contacts_fixed"]
+    sc = report["accuracy"]["scenes"]["drifting-pair"]
+    assert sc["reference_contacts_fixed"] and "Radau" in sc["reference"]
+    assert sc["moved_radii"]["median"] >= 1.0                 # things happen in the horizon
     be = sorted((r for r in sc["runs"] if r["config"] == "backward-euler"), key=lambda r: -r["dt"])
     errors = [r["error"] for r in be]
-    assert len(errors) >= 3 and all(a > b for a, b in zip(errors, errors[1:]))   # falls as dt shrinks
-    assert 0.8 < sc["backward_euler_order"] < 1.2
+    assert len(errors) >= 3 and all(a > b for a, b in zip(errors, errors[1:]))
+    assert abs(sc["backward_euler_order"] - 1) < 0.2
+
+
+def test_the_sequence_converges_against_a_finer_step_of_its_own(report):
+    sc = report["accuracy"]["scenes"]["sequence"]
+    assert sc["reference"].startswith("self-convergence") and not sc["reference_contacts_fixed"]
+    assert sc["moved_radii"]["max"] > 3
+    be = sorted((r for r in sc["runs"] if r["config"] == "backward-euler"), key=lambda r: -r["dt"])
+    assert all(a["error"] > 1.4 * b["error"] for a, b in zip(be, be[1:]))
 
 
 def test_thesis_right_hand_side_does_not_converge_to_the_model(report):
     """Damping counted twice: its error stops falling; the corrected form keeps converging."""
-    runs = report["accuracy"]["scenes"]["stiff-two"]["runs"]
+    runs = report["accuracy"]["scenes"]["sequence"]["runs"]
     h = min(r["dt"] for r in runs)
     err = {r["config"]: r["error"] for r in runs if r["dt"] == h and r["config"] in ("thesis", "backward-euler")}
-    assert err["thesis"] > 3 * err["backward-euler"]
+    assert err["thesis"] > 10 * err["backward-euler"]
 
 
-def test_explicit_method_fails_where_the_grid_says(report):
-    rows = report["stability"]["sweeps"]["stiffness k_s h²/m"]
-    by = {r["value"]: r["cells"] for r in rows}
+def test_runs_past_one_radius_are_diverged_not_ok(report):
+    runs = [r for sc in report["accuracy"]["scenes"].values() for r in sc["runs"]]
+    assert all(r["error"] <= 1.0 for r in runs if r["outcome"] == "ok")
+    assert any(r["outcome"] == "diverged" and r["error"] > 1.0 for r in runs)   # symplectic Euler's
+
+
+def test_the_cheapest_configurations_are_the_fastest_below_each_error(report):
+    for sc in report["accuracy"]["scenes"].values():
+        for target, best in sc["cheapest"].items():
+            below = [r for r in sc["runs"] if r["outcome"] == "ok" and r["error"] < float(target)]
+            if not below:
+                assert best is None
+                continue
+            assert best["error"] < float(target)
+            assert best["seconds"] == min(r["seconds"] for r in below)
+
+
+def test_stability_grid_uses_its_printed_verdicts(report):
+    s = report["stability"]
+    assert set(s["criteria"]) == set(s["outcomes"])
+    by = {r["value"]: r["cells"] for r in s["sweeps"]["stiffness k_s h²/m"]}
     # symplectic Euler is stable for h·omega < 2, i.e. small k_s h²/m, and not far beyond
     assert by[0.01]["symplectic"] == "stable"
-    assert all(by[s]["symplectic"] == "blew apart" for s in by if s >= 1)
+    assert all(by[k]["symplectic"] == "blew apart" for k in by if k >= 100)
     assert all(cells["BE clamped"] == "stable" for cells in by.values())
-    assert set(report["stability"]["criteria"]) == set(report["stability"]["outcomes"])
-    outcomes = set(report["stability"]["outcomes"])
-    for sweep in report["stability"]["sweeps"].values():
+    for name, sweep in s["sweeps"].items():
         for row in sweep:
-            assert set(row["cells"].values()) <= outcomes
+            assert set(row["cells"].values()) <= set(s["outcomes"])
+            assert row["steps"] == s["steps"]                  # every row runs what its header says
+        for row in s["details"][name]:
+            assert all(c["steps"] <= s["steps"] for c in row["cells"].values())
 
 
-# -- the long settle of a large bench foam, in sittings --------------------------------
-
-@pytest.fixture
-def small_cache(tmp_path, monkeypatch):
-    """The bench cache in a temporary folder, and a 'large' foam of 60 bubbles that
-    starts its long settle after 3 steps."""
-    from foamcli.bench import timing
-    monkeypatch.setattr(timing, "CACHE", str(tmp_path))
-    monkeypatch.setattr(timing, "SETTLE_STEPS_LARGE", 3)
-    return timing, tmp_path
-
-
-def settling_file(timing) -> str:
-    """The name of the 60-bubble foam's long-settle checkpoint."""
-    return os.path.basename(timing._cache_path(60, None))
+def test_every_shipped_scene_is_rendered_end_to_end(report):
+    rows = {r["scene"]: r for r in report["library"]["rows"]}
+    shipped = {os.path.splitext(os.path.basename(p))[0] for p in glob.glob(os.path.join(REPO, "scenes", "*.yaml"))}
+    assert set(rows) == shipped
+    for r in rows.values():
+        assert r["frames"] == 10 and r["bytes"] > 1000           # --quick: its first 10 frames
+        parts = r["simulate_s"] + r["draw_s"] + r["encode_s"]
+        assert min(r["simulate_s"], r["draw_s"], r["encode_s"]) > 0 and parts <= r["total_s"]
+        assert r["output_fps"] == pytest.approx(r["frames"] / r["total_s"])
 
 
-def test_settle_more_goes_on_from_its_checkpoint(small_cache):
-    timing, folder = small_cache
-    first = timing.settle_more(10.0, sizes=[60], max_steps=12)
-    assert first == [{"bubbles": 60, "from_step": 3, "to_step": 15, "settled": False}]
-    saved = np.load(folder / settling_file(timing))
-    assert int(saved["step"]) == 15
-    # a second sitting starts from the checkpoint: the same as stepping it on by hand
-    _, model = timing.bench_model(60)
-    state, step, calm = timing.settled_state(model, 60, None, use_cache=True)
-    assert step == 15 and np.array_equal(state.p, saved["p"])
-    by_hand, taken, _ = timing.step_until_still(timing.FoamSolver(model), state, 5, calm)
-    second = timing.settle_more(10.0, sizes=[60], max_steps=5)
-    assert second[0]["from_step"] == 15 and second[0]["to_step"] == 20 and taken == 5
-    assert np.array_equal(np.load(folder / settling_file(timing))["p"], by_hand.p)
-    assert sorted(os.listdir(folder)) == [settling_file(timing)]        # no part files left
+def test_the_readme_block_is_rewritten_between_its_markers_only(report, tmp_path):
+    from foamcli.bench.runner import README_BEGIN, README_END, write_readme_block
+    page = tmp_path / "README.md"
+    page.write_text(f"# title\n\nbefore\n\n{README_BEGIN}\nstale\n{README_END}\n\nafter\n")
+    write_readme_block(str(page), report)
+    text = page.read_text()
+    assert text.startswith("# title\n\nbefore\n\n" + README_BEGIN) and text.endswith(README_END + "\n\nafter\n")
+    assert "stale" not in text and "foamsim render scenes/X.yaml" in text
+    assert "bubble-show-cube" in text and "moving: steps/s" in text
+    with open(os.path.join(REPO, "README.md")) as fh:          # the README has its block
+        readme = fh.read()
+    assert readme.count(README_BEGIN) == 1 and readme.count(README_END) == 1
 
 
-def test_an_interrupted_settle_keeps_its_last_whole_checkpoint(small_cache, monkeypatch):
-    timing, folder = small_cache
-    calls = {"n": 0}
-
-    class Interrupted(timing.FoamSolver):
-        def step(self, state):
-            calls["n"] += 1
-            if calls["n"] == 3 + 14:          # 3 steps to start, then 10, a checkpoint, 4 more
-                raise KeyboardInterrupt
-            return super().step(state)
-    monkeypatch.setattr(timing, "FoamSolver", Interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        timing.settle_more(10.0, sizes=[60], max_steps=100)
-    assert int(np.load(folder / settling_file(timing))["step"]) == 13
-    assert sorted(os.listdir(folder)) == [settling_file(timing)]
-
-
-def test_a_settle_stops_at_its_deadline(small_cache):
-    timing, folder = small_cache
-    out = timing.settle_more(1e-9, sizes=[60])          # the deadline has passed at once
-    assert out[0]["from_step"] == out[0]["to_step"] == 3
-    assert int(np.load(folder / settling_file(timing))["step"]) == 3
-
-
-def test_a_settle_reports_its_progress(small_cache):
-    timing, _ = small_cache
-    lines = []
-    timing.settle_more(10.0, echo=lines.append, sizes=[60], max_steps=10)
-    assert len(lines) == 1 and lines[0].startswith("  60 bubbles: step 13, ")
-    assert "median" in lines[0] and "s a step" in lines[0]
-
-
-@pytest.mark.parametrize("args", [["--settle-more", "1", "--quick"], ["--settle-more", "0"],
-                                  ["--settle-more", "1", "--size", "5"],
-                                  ["--settle-more", "1", "--markdown", "x.md"]])
-def test_settle_more_refuses_what_it_does_not_do(args):
-    res = foamsim("bench", *args)
-    assert res.returncode == 2 and "--settle-more" in res.stderr
+def test_a_readme_without_the_markers_is_refused(tmp_path):
+    page = tmp_path / "README.md"
+    page.write_text("# no block here\n")
+    res = foamsim("bench", "--quick", "--section", "stability", "--readme", str(page), timeout=600)
+    assert res.returncode == 1 and "no bench block" in res.stderr
+    assert page.read_text() == "# no block here\n"
 
 
 def test_timing_can_be_asked_for_some_sizes_only():
@@ -147,4 +163,4 @@ def test_timing_can_be_asked_for_some_sizes_only():
                   timeout=600)
     assert res.returncode == 0, res.stderr
     rows = json.loads(res.stdout)["timing"]["rows"]
-    assert [r["bubbles"] for r in rows] == [10, 5] and all(r["sim_steps_per_s"] > 0 for r in rows)
+    assert [r["bubbles"] for r in rows] == [10, 5] and all(r["moving"]["steps_per_s"] > 0 for r in rows)

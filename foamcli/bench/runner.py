@@ -9,11 +9,16 @@ import time
 from .machine import machine_info, memory_pass_ms
 
 
+SECTIONS = ("timing", "accuracy", "stability", "library")
+README_BEGIN = "<!-- bench:begin (make bench writes this block from foamsim bench's own report) -->"
+README_END = "<!-- bench:end -->"
+
+
 def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, echo,
-              sizes=None) -> dict:
+              sizes=None, readme=None) -> dict:
     log = (lambda msg: None) if as_json else echo
     ctx = None
-    if "timing" in sections:
+    if "timing" in sections or "library" in sections:
         from ..errors import NoGLError
         from ..render.context import make_context
         try:
@@ -25,14 +30,19 @@ def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, 
     report["machine"]["memory_pass_ms"] = {"start": memory_pass_ms()}
     if "timing" in sections:
         from .timing import THESIS_HARDWARE, run_timing
-        report["timing"] = {"thesis_hardware": THESIS_HARDWARE, "rows": run_timing(quick, ctx, echo=log, sizes=sizes)}
+        report["timing"] = {"thesis_hardware": THESIS_HARDWARE,
+                            **run_timing(quick, ctx, echo=log, sizes=sizes)}
     if "accuracy" in sections:
         from .accuracy import run_accuracy
         report["accuracy"] = run_accuracy(quick, echo=log)
     if "stability" in sections:
         from .stability import run_stability
         report["stability"] = run_stability(quick, echo=log)
+    if "library" in sections and ctx is not None:
+        from .library import run_library
+        report["library"] = {"rows": run_library(quick, ctx, echo=log)}
     report["machine"]["memory_pass_ms"]["end"] = memory_pass_ms()
+    report["finished"] = time.strftime("%Y-%m-%d %H:%M:%S")
     if as_json:
         echo(json.dumps(report, indent=1, default=_plain))
     else:
@@ -45,6 +55,8 @@ def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, 
         plot(report, plot_dir, None)
     if csv_dir:
         write_csv(report, csv_dir)
+    if readme:
+        write_readme_block(readme, report)
     return report
 
 
@@ -69,38 +81,89 @@ def _table(header, rows) -> str:
     return "\n".join(out)
 
 
-def _settled(r) -> str:
-    if "settle_steps" not in r or r["bubbles"] <= 1:
+def _rate(stats) -> str:
+    """steps/s from the mean step, with the 10th-90th percentile of the step in ms."""
+    if not stats or not stats.get("steps"):
         return "–"
-    return f"{r['foam']} after {r['settle_steps']}"
+    return (f"{_fmt(stats['steps_per_s'])} ({_fmt(stats['p10_s'] * 1e3, 2)}–"
+            f"{_fmt(stats['p90_s'] * 1e3, 2)} ms)")
+
+
+def _settle(r) -> str:
+    s = r["settle"]
+    return (f"{'' if s['settled'] else 'not '}settled after {s['steps']:,} steps, "
+            f"{_fmt(s['seconds'], 3)} s")
 
 
 def timing_table(t) -> str:
-    header = ["bubbles", "foam", "sim steps/s", "one state again", "thesis method steps/s", "speed-up", "draw fps",
-              "sim+draw fps", "thesis on/off (Cholesky)", "thesis on/off (GPU CG)"]
+    header = ["bubbles", "moving: steps/s (step p10–p90)", "settling", "settled: steps/s (step p10–p90)",
+              "thesis method: steps/s", "speed-up", "draw fps", "sim+draw fps", "memory B/bubble",
+              "thesis on/off (Cholesky)", "thesis on/off (GPU CG)"]
     rows = []
     for r in t["rows"]:
         th = lambda a, b: (f"{_fmt(r.get(a))} / {_fmt(r.get(b))}" if a in r else "–")   # noqa: E731
-        rows.append([r["bubbles"], _settled(r), r["sim_steps_per_s"], r.get("sim_resting_steps_per_s"),
-                     r.get("thesis_method_steps_per_s"),
-                     r.get("speedup_vs_thesis_method"), r.get("draw_fps"), r.get("sim_and_draw_fps"),
+        rows.append([f"{r['bubbles']:,}", _rate(r["moving"]), _settle(r), _rate(r.get("settled")),
+                     _rate(r.get("thesis_method")), r.get("speedup_vs_thesis_method"),
+                     (r.get("draw") or {}).get("steps_per_s"),
+                     (r.get("sim_and_draw") or {}).get("steps_per_s"),
+                     None if r.get("memory_bytes_per_bubble") is None
+                     else f"{r['memory_bytes_per_bubble']:,.0f}",
                      th("thesis_cholesky_on", "thesis_cholesky_off"),
                      th("thesis_gpu_cg_on", "thesis_gpu_cg_off")])
     return _table(header, rows)
 
 
+def timing_notes(t) -> list[str]:
+    c = t.get("compile") or {}
+    return [f"The foams: {t['foam']}. Moving: the first {t['moving_steps']} steps after "
+            f"growing the foam (mean step; in brackets the 10th–90th percentile of a step). "
+            f"Settling: on from there until settled ({t['settled_when']}), at most "
+            f"{t['settle_limit']}; the steps and seconds count from the grown foam. Settled: "
+            f"{t['settled_steps']} more steps, gravity still on. The thesis method: "
+            "foamsim's re-implementation of the thesis's method (dense 3n x 3n matrices, "
+            "all-pairs overlap contacts, LAPACK Cholesky, no Python loops) from the same grown "
+            "foam, the same number of steps, timed the same way; it has neither walls nor a "
+            "volume solve, which foamsim's default step does, so the speed-up is foamsim's "
+            "whole default step against the thesis's method. Drawing: 1280x720, cube map, "
+            "smoke, walls per frame, 4x multisampling. Memory: peak resident set above the "
+            "interpreter's before the row, per bubble. The thesis's figures were measured on "
+            f"{t['thesis_hardware']}.",
+            "",
+            f"numba kernels: a fresh interpreter's import and first step took "
+            f"{_fmt(c.get('first_run_s'))} s with an empty numba cache (the first run on a "
+            f"machine, every kernel compiled) and {_fmt(c.get('cached_s'))} s with the cache "
+            "that left."]
+
+
 def accuracy_tables(a) -> str:
     parts = []
     for name, sc in a["scenes"].items():
-        parts.append(f"**{name}** ({sc['bubbles']} bubbles, T = {sc['T']} s; reference: "
-                     f"{sc['reference']}; contact set fixed: {sc['reference_contacts_fixed']}); "
-                     f"fitted order of backward Euler (its three smallest steps): "
-                     f"{_fmt(sc['backward_euler_order'])}\n")
-        parts.append(_table(["configuration", "dt", "outcome", "error (radii)", "run time s",
-                             "CG iterations"],
-                            [[r["config"], r["dt"], r["outcome"], r.get("error"), r.get("seconds"),
-                              r.get("cg_iterations")] for r in sc["runs"]]))
+        order = sc["backward_euler_order"]
+        local = ", ".join(f"{_fmt(o['order'], 2)}" for o in sc.get("local_orders", []))
+        order_text = (f"{_fmt(order)} (fitted over dt = {', '.join(_fmt(h) for h in sc['order_from_dts'])})"
+                      if order is not None else "not fitted: the points are not asymptotic")
+        cheap = []
+        for target, best in sc.get("cheapest", {}).items():
+            cheap.append(f"below {target} radii: " + ("none of these" if best is None else
+                         f"{best['config']} at dt = {_fmt(best['dt'])}, {_fmt(best['seconds'])} s"))
+        parts.append(f"**{name}** ({sc['bubbles']} bubbles, T = {sc['T']} s; bubbles moved "
+                     f"{_fmt(sc['moved_radii']['median'], 2)} radii (median), "
+                     f"{_fmt(sc['moved_radii']['max'], 2)} at most; reference: {sc['reference']}). "
+                     f"Backward Euler's order: {order_text}; from each dt to the next: {local}. "
+                     f"Cheapest {'; '.join(cheap)}.\n")
+        parts.append(_table(["configuration", "dt", "steps", "outcome", "error (radii)", "run time s",
+                             "spread s", "CG iterations"],
+                            [[r["config"], r["dt"], r.get("steps"), r["outcome"], r.get("error"),
+                              r.get("seconds"), r.get("spread"), r.get("cg_iterations")]
+                             for r in sc["runs"]]))
     return "\n\n".join(parts)
+
+
+def library_table(rows) -> str:
+    return _table(["scene", "bubbles", "frames", "size", "simulate s", "draw s", "encode s",
+                   "total s", "spread s", "output fps"],
+                  [[r["scene"], r["bubbles"], r["frames"], r["size"], r["simulate_s"], r["draw_s"],
+                    r["encode_s"], r["total_s"], r["total_spread_s"], r["output_fps"]] for r in rows])
 
 
 def stability_tables(s) -> str:
@@ -130,57 +193,117 @@ def markdown(report, figures=()) -> str:
                   f"{_fmt(mem.get('start'))} ms at the start, {_fmt(mem.get('end'))} ms at the end. "
                   "The simulation is memory bound: its steps/s follow this figure, which on a "
                   "shared machine moves from hour to hour, so runs compare only beside it.", ""]
+    if report.get("finished"):
+        lines[2] = lines[2].rstrip(".") + f", finished {report['finished']}."
     if "timing" in report:
-        lines += ["## Timing", "",
-                  "Frames per second in the thesis's form (model.md §6): the simulation alone "
-                  "(steps/s of a random foam, default contact rule, solver and damping, stepped "
-                  "on after it settled for at most 1,500 steps; 100,000 bubbles take hours and are "
-                  "timed as far as `foamsim bench --settle-more` has settled them, 40 steps if "
-                  "never); \"foam\" says how it moved while it was timed: at rest (no "
-                  "bubble moved 1e-8 radii in a step), settled (in every step half of them moved "
-                  "less than 1e-7 radii and none 1e-4) or moving; \"one state again\": stepping "
-                  "one state again and again, every decision reused and CG started each time "
-                  "from that state's own past solutions, which is what any foam at rest costs), the "
-                  "drawing alone (1280x720, exact surfaces, cube map, smoke, walls computed per "
-                  "frame) and both. The thesis's "
-                  f"figures were measured on {report['timing']['thesis_hardware']}. "
-                  "\"thesis method\" is foamsim's re-implementation of the thesis's method "
-                  "(dense 3n x 3n matrices, dense Cholesky, all-pairs contacts) on this machine.",
-                  "", timing_table(report["timing"]), ""]
+        lines += ["## Timing", "", timing_table(report["timing"]), "", *timing_notes(report["timing"]), ""]
     if "accuracy" in report:
-        lines += ["## Error against run time", "", accuracy_tables(report["accuracy"]), ""]
+        a = report["accuracy"]
+        lines += ["## Error against run time", "",
+                  f"Every run ends exactly at T; the error is the mean distance from the reference "
+                  f"at T in mean radii; past {a['diverged_above']:g} radii a run has diverged. "
+                  f"Run times: the median of {a['repeats']} runs.", "", accuracy_tables(a), ""]
     if "stability" in report:
         lines += ["## Stability", "", stability_tables(report["stability"]), ""]
+    if "library" in report:
+        lines += ["## The scenes end to end", "",
+                  "`foamsim render scenes/X.yaml -o X.mp4` with each scene's own settings, "
+                  "median of the renders, spread = max - min of the total"
+                  + (" (--quick: its first frames, once)" if report["quick"] else "") + ".", "",
+                  library_table(report["library"]["rows"]), ""]
     for title, path in figures:
         lines += [f"![{title}]({path})", ""]
     return "\n".join(lines)
 
 
+def _flat(row: dict, prefix: str = "") -> dict:
+    """A row's nested dicts as dotted keys (moving.steps_per_s), for CSV."""
+    out = {}
+    for k, v in row.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
+def _write_rows(path: str, rows: list[dict]) -> None:
+    flat = [_flat(r) for r in rows]
+    keys = list(dict.fromkeys(k for r in flat for k in r))
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, keys)
+        w.writeheader()
+        w.writerows(flat)
+
+
 def write_csv(report, folder: str) -> None:
     os.makedirs(folder, exist_ok=True)
     if "timing" in report:
-        rows = report["timing"]["rows"]
-        keys = sorted({k for r in rows for k in r})
-        with open(os.path.join(folder, "timing.csv"), "w", newline="") as fh:
-            w = csv.DictWriter(fh, keys)
-            w.writeheader()
-            w.writerows(rows)
+        _write_rows(os.path.join(folder, "timing.csv"), report["timing"]["rows"])
+    if "library" in report:
+        _write_rows(os.path.join(folder, "library.csv"), report["library"]["rows"])
     if "accuracy" in report:
-        with open(os.path.join(folder, "accuracy.csv"), "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["scene", "config", "dt", "outcome", "error", "seconds", "cg_iterations"])
-            for name, sc in report["accuracy"]["scenes"].items():
-                for r in sc["runs"]:
-                    w.writerow([name, r["config"], r["dt"], r["outcome"], r.get("error"),
-                                r.get("seconds"), r.get("cg_iterations")])
+        _write_rows(os.path.join(folder, "accuracy.csv"),
+                    [{"scene": name, **r} for name, sc in report["accuracy"]["scenes"].items()
+                     for r in sc["runs"]])
     if "stability" in report:
-        with open(os.path.join(folder, "stability.csv"), "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["sweep", "value", "variant", "outcome"])
-            for name, rows in report["stability"]["sweeps"].items():
-                for r in rows:
-                    for v, o in r["cells"].items():
-                        w.writerow([name, r["value"], v, o])
+        _write_rows(os.path.join(folder, "stability.csv"),
+                    [{"sweep": name, "value": r["value"], "variant": v, "steps": c["steps"],
+                      "verdict": c["verdict"], "why": c["why"]}
+                     for name, rows in report["stability"]["details"].items()
+                     for r in rows for v, c in r["cells"].items()])
+
+
+def readme_block(report) -> str:
+    """The README's performance block: what a user asks first, from this report."""
+    lines = [README_BEGIN, ""]
+    m = report["machine"]
+    lines += [f"`foamsim bench` on {m['cpu']}, {m['cores']} cores, "
+              f"{(m.get('gl') or {}).get('renderer', 'no GL')}; run {report['started']}"
+              f"{' (quick)' if report['quick'] else ''}. The whole report: "
+              "[docs/bench.md](docs/bench.md).", ""]
+    if "library" in report:
+        lines += ["How long `foamsim render scenes/X.yaml -o X.mp4` takes:", "",
+                  library_table(report["library"]["rows"]), ""]
+    if "timing" in report:
+        t = report["timing"]
+        lines += [f"The simulation of a freshly grown foam with the scene defaults (gravity on): "
+                  f"the first {t['moving_steps']} steps (moving), settling, and the settled foam "
+                  "still falling:", "",
+                  _table(["bubbles", "moving: steps/s (step p10–p90)", "settling",
+                          "settled: steps/s", "vs the thesis's method", "memory B/bubble"],
+                         [[f"{r['bubbles']:,}", _rate(r["moving"]), _settle(r), _rate(r.get("settled")),
+                           None if r.get("speedup_vs_thesis_method") is None
+                           else f"{r['speedup_vs_thesis_method']:.2g}x",
+                           None if r.get("memory_bytes_per_bubble") is None
+                           else f"{r['memory_bytes_per_bubble']:,.0f}"]
+                          for r in t["rows"] if r["bubbles"] >= 10]), ""]
+    if "accuracy" in report:
+        lines += ["The cheapest configuration for an error (mean bubble radii at T):", ""]
+        for name, sc in report["accuracy"]["scenes"].items():
+            cheap = [f"< {target}: " + ("none" if best is None else
+                     f"{best['config']} dt = {_fmt(best['dt'])} ({_fmt(best['seconds'])} s)")
+                     for target, best in sc["cheapest"].items()]
+            lines.append(f"- {name} (T = {sc['T']} s): " + "; ".join(cheap))
+        lines.append("")
+    lines.append(README_END)
+    return "\n".join(lines)
+
+
+def write_readme_block(path: str, report) -> None:
+    """Rewrite the marked block of ``path`` (README.md) from ``report``; the file must
+    hold both markers."""
+    from ..atomic import atomic_path
+    from ..errors import FoamError
+    with open(path) as fh:
+        text = fh.read()
+    begin, end = text.find(README_BEGIN), text.find(README_END)
+    if begin < 0 or end < begin:
+        raise FoamError(f"foamsim: {path} has no bench block ({README_BEGIN!r} ... {README_END!r})")
+    text = text[:begin] + readme_block(report) + text[end + len(README_END):]
+    with atomic_path(path) as tmp:
+        with open(tmp, "w") as fh:
+            fh.write(text)
 
 
 def plot(report, folder: str, relative_to: str | None):
@@ -212,7 +335,7 @@ def plot(report, folder: str, relative_to: str | None):
                 if pts:
                     xs, ys = zip(*sorted(pts))
                     ax.loglog(xs, ys, "o-" if len(pts) > 1 else "s", label=c, ms=4)
-            ax.set_xlabel("run time, s (best of several)")
+            ax.set_xlabel("run time, s (median of repeats)")
             ax.set_ylabel("error, mean bubble radii")
             ax.set_title(f"work-precision: {name}")
             ax.legend(fontsize=6)
@@ -239,17 +362,15 @@ def plot(report, folder: str, relative_to: str | None):
     if "timing" in report:
         rows = report["timing"]["rows"]
         fig, ax = plt.subplots(figsize=(6, 4.2))
-        ns = [r["bubbles"] for r in rows]
-        ax.loglog(ns, [r["sim_steps_per_s"] for r in rows], "o-", label="foamsim simulation, steps/s")
-        pts = [(r["bubbles"], r["sim_resting_steps_per_s"]) for r in rows if "sim_resting_steps_per_s" in r]
-        if pts:
-            ax.loglog(*zip(*pts), "o:", label="the same foam at rest (contacts reused), steps/s")
-        pts = [(r["bubbles"], r["thesis_method_steps_per_s"]) for r in rows if "thesis_method_steps_per_s" in r]
-        if pts:
-            ax.loglog(*zip(*pts), "s--", label="thesis method (dense Cholesky), steps/s")
-        pts = [(r["bubbles"], r["draw_fps"]) for r in rows if "draw_fps" in r]
-        if pts:
-            ax.loglog(*zip(*pts), "^-", label="foamsim drawing 1280x720, frames/s")
+
+        def curve(key, fmt, label, value=lambda st: st.get("steps_per_s")):
+            pts = [(r["bubbles"], value(r[key])) for r in rows if r.get(key) and value(r[key])]
+            if pts:
+                ax.loglog(*zip(*pts), fmt, label=label)
+        curve("moving", "o-", "foamsim, moving (first steps), steps/s")
+        curve("settled", "o:", "foamsim, settled (gravity on), steps/s")
+        curve("thesis_method", "s--", "thesis method (dense Cholesky), steps/s")
+        curve("draw", "^-", "foamsim drawing 1280x720, frames/s")
         ref = [(r["bubbles"], r["thesis_gpu_cg_off"]) for r in rows if r.get("thesis_gpu_cg_off")]
         if ref:
             ax.loglog(*zip(*ref), "x:", label="thesis GPU CG, drawing off (2014 hardware)")

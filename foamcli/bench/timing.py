@@ -1,24 +1,41 @@
-"""Timing in the thesis's form (model.md §6): bubbles x drawing on / off -> frames per second.
+"""Timing of the foams users render, in the thesis's form (model.md §6) and beyond.
 
-For each size: steps/s of the simulation alone (a random foam settled until it is at
-rest or settled, or for a fixed number of steps where that would take hours; the default
-contact rule, solver and damping; stepped on from there, the steps that decide walls
-again counted), the same stepping one state again and again (every contact decision
-reused: what any foam at rest costs), frames/s of the drawing alone (1280x720,
-everything on), and frames/s of both, as the thesis's on/off columns; beside them the thesis's own figures
-and, up to the size that fits, a faithful re-implementation of the thesis's method
-(dense matrices, dense Cholesky, all-pairs contacts) run on this machine.
+Every row is a freshly grown foam of n bubbles with the scene defaults (FOAM_SCENE:
+gravity on, radius [0.02, 0.05], the default damping, contacts, solver and volume rule),
+measured from scratch in every run, nothing cached:
+
+- *moving*: the first MOVING_STEPS steps after growing it (the foam relaxes, falls and
+  takes its shape): the mean step time and its spread (10th to 90th percentile);
+- *settle*: stepping on until it is settled (SETTLED below), at most the row's settle
+  time: the steps and the seconds that took;
+- *settled*: SETTLED_STEPS further steps of the settled foam, still falling under gravity
+  (mean and spread); absent where it did not settle in the time allowed;
+- the thesis's method (dense matrices, all-pairs overlap contacts, dense Cholesky:
+  thesis_method.py) from the same grown foam over the same number of moving steps, timed
+  the same way, and the speed-up against it (n <= THESIS_METHOD_LIMIT);
+- drawing alone, 1280x720 with everything on, and simulation + drawing (n <= DRAW_LIMIT);
+- peak memory per bubble above the interpreter's own (n >= MEMORY_FROM).
+
+"Settled" is judged inside the foam: each step's moves less the foam's best rigid motion
+(it falls and may turn as a whole), in radii: the median below CALM_MOVE and the largest
+below CREEP_MOVE, for SETTLED_FOR steps in a row.
 """
 from __future__ import annotations
 
+import gc
 import os
+import resource
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
 
 from ..scene.loader import load_scene_text
+from ..sim.model import build_model, initial_state
+from ..sim.rigid import internal_moves
 from ..sim.solver import FoamSolver
-from ..sim.model import State, build_model, initial_state
 from .thesis_method import thesis_step
 
 # model.md §6: Intel i7-3537U + AMD Radeon HD 8670M; frames/s with drawing on / off
@@ -30,261 +47,217 @@ THESIS_FPS = {  # bubbles: (dense Cholesky on, off, CG on GPU on, off)
 }
 FULL_SIZES = [1, 5, 10, 15, 30, 50, 60, 100, 120, 150, 180, 1000, 10_000, 100_000]
 QUICK_SIZES = [1, 5, 10, 30, 120]
-DRAW_LIMIT = 1000            # drawing is timed up to this many bubbles (default: exact surfaces)
+MOVING_STEPS = 200           # the moving phase: the first steps after growing
+QUICK_MOVING_STEPS = 20
+SETTLED_STEPS = 50           # the settled phase
+QUICK_SETTLED_STEPS = 10
+SETTLE_MINUTES = {1_000: 5.0, 10_000: 15.0, 100_000: 45.0}   # the most a row settles for
+QUICK_SETTLE_STEPS = 100     # --quick: the most steps a row settles for
+CALM_MOVE = 1e-6             # radii a step, inside the foam: the median bubble's
+CREEP_MOVE = 1e-4            # ... and the largest's
+SETTLED_FOR = 20             # ... steps in a row
 THESIS_METHOD_LIMIT = 600    # dense 3n x 3n Cholesky up to this size (n = 600: 1800² doubles)
-MAX_SETTLE_STEPS = 1500      # a foam up to 10,000 bubbles settles until it is, at most this long
-SETTLE_STEPS_LARGE = 40      # steps a larger foam settles before its first timing (~11 s each at 100k)
-REST_MOVE = 1e-8             # x radius: at rest when no bubble moves this far in a step
-CALM_MOVE = 1e-7             # x radius: settled when half the bubbles move less than this,
-CREEP_MOVE = 1e-4            # ... none this far (the finder's reuse distance),
-SETTLED_FOR = 20             # ... for this many steps in a row
-SETTLE_AGAIN = 400           # steps a cached foam may take to settle again under a fresh finder
-MAX_SETTLED_SIZE = 10_000    # larger foams settle for hours: in sittings (settle_more)
-CHECKPOINT_EVERY = 10        # steps between a long settle's checkpoints
-CACHE = os.path.join(os.path.expanduser("~"), ".cache", "foamsim", "bench")
-CACHE_VERSION = 5            # bump when the model changes what a settled foam is (4: default damping,
-                             # 5: foams numbered in spatial order)
+DRAW_LIMIT = 1000
+MEMORY_FROM = 10_000
+DRAW_FRAMES = 20
 
 FOAM_SCENE = """
 name: bench foam {n}
-simulation: {{gravity: false, stiffness: 50}}
-foam: [{{count: {n}, radius: [0.04, 0.06], seed: 11}}]
+foam: [{{count: {n}, radius: [0.02, 0.05], seed: 11}}]
 camera: {{position: [{cam}, {camy}, {cam}], target: [0, 0, 0], fov: 40}}
 """
 
 
+def bench_scene(n: int):
+    """(scene, model) of the bench foam of n bubbles, the camera framing it."""
+    extent = 0.04 * max(n, 1) ** (1 / 3)
+    scene = load_scene_text(FOAM_SCENE.format(n=n, cam=2.2 * extent + 0.1, camy=1.2 * extent + 0.05))
+    return scene, build_model(scene)
+
+
 def bench_model(n: int):
-    extent = 0.05 * max(n, 1) ** (1 / 3)
-    sc = load_scene_text(FOAM_SCENE.format(n=n, cam=2.2 * extent + 0.1, camy=1.2 * extent + 0.05))
-    return sc, build_model(sc)
+    return bench_scene(n)[1]
 
 
-def how_still(moves: np.ndarray) -> str:
-    """"at rest", "settled" or "moving": what steps with these moves (steps, n) in radii
-    show. At rest: no bubble moved REST_MOVE radii in a step. Settled: in every step half
-    the bubbles moved less than CALM_MOVE and none CREEP_MOVE. A few bubbles of a large
-    foam creep on at up to ~3e-5 radii a step: a wall in its ramp is decided again only
-    once a bubble has moved the reuse distance, and such a bubble hops for good between
-    two decisions of its walls' weights (README, Known gaps)."""
-    if len(moves) and np.all(moves.max(axis=1) < REST_MOVE):
-        return "at rest"
-    if len(moves) and np.all((np.median(moves, axis=1) < CALM_MOVE) & (moves.max(axis=1) < CREEP_MOVE)):
-        return "settled"
-    return "moving"
+def step_stats(seconds) -> dict:
+    """{steps, mean_s, median_s, p10_s, p90_s, steps_per_s (1 / mean)} of step times."""
+    s = np.asarray(seconds, float)
+    if not len(s):
+        return {"steps": 0}
+    return {"steps": len(s), "mean_s": float(s.mean()), "median_s": float(np.median(s)),
+            "p10_s": float(np.percentile(s, 10)), "p90_s": float(np.percentile(s, 90)),
+            "steps_per_s": float(1.0 / s.mean())}
 
 
-def step_until_still(solver, state, max_steps: int, calm: int = 0, deadline: float | None = None,
-                     checkpoint=None):
-    """Step until at rest (one step) or settled (SETTLED_FOR steps in a row, ``calm`` of
-    them already behind ``state``), at most ``max_steps`` and, with ``deadline``
-    (time.monotonic()), no step begun after it; ``checkpoint(state, calm)`` every
-    CHECKPOINT_EVERY steps and after the last. (state, steps taken, calm)."""
-    taken = 0
-    while taken < max_steps and calm < SETTLED_FOR and (deadline is None or time.monotonic() < deadline):
-        before = state.p
-        state = solver.step(state)
-        taken += 1
-        still = how_still(np.linalg.norm(state.p - before, axis=1)[None] / solver.model.radii)
-        calm = SETTLED_FOR if still == "at rest" else (calm + 1 if still != "moving" else 0)
-        if checkpoint is not None and taken % CHECKPOINT_EVERY == 0:
-            checkpoint(state, calm)
-    if checkpoint is not None and taken % CHECKPOINT_EVERY:
-        checkpoint(state, calm)
-    return state, taken, calm
+def is_calm(before: np.ndarray, now: np.ndarray, radii: np.ndarray) -> bool:
+    """One step's moves, less the foam's rigid motion, within CALM_MOVE / CREEP_MOVE radii."""
+    moves = internal_moves(before, now) / radii
+    return bool(np.median(moves) < CALM_MOVE and moves.max() < CREEP_MOVE)
 
 
-def _cache_path(n: int, max_steps: int | None) -> str:
-    """The cached foam of n bubbles settled for at most ``max_steps``, or (None) a large
-    foam's long settle, taken on in sittings by ``foamsim bench --settle-more``."""
-    name = (f"settling-v{CACHE_VERSION}-{n}" if max_steps is None
-            else f"settled-v{CACHE_VERSION}-{n}-{max_steps}")
-    return os.path.join(CACHE, name + ".npz")
+class Stepper:
+    """A foam stepped on, each step timed, each step judged calm or not."""
+
+    def __init__(self, model):
+        self.model, self.solver = model, FoamSolver(model)
+        self.state = initial_state(model)
+        self.calm = 0                        # calm steps in a row
+
+    def step(self) -> float:
+        before = self.state.p
+        t = time.perf_counter()
+        self.state = self.solver.step(self.state)
+        took = time.perf_counter() - t
+        alive = self.state.alive
+        self.calm = self.calm + 1 if is_calm(before[alive], self.state.p[alive],
+                                             self.model.radii[alive]) else 0
+        return took
 
 
-def _load(path: str, model):
-    """(state, calm) of a cached foam, or None where there is none of this model's size."""
-    if not os.path.exists(path):
-        return None
-    with np.load(path) as z:                       # closes the file (a sitting may rewrite it)
-        if z["p"].shape != model.p0.shape:
-            return None
-        state = State(z["p"], z["v"], np.ones(len(z["p"]), bool), float(z["t"]), int(z["step"]))
-        return state, int(z["calm"]) if "calm" in z else 0
+def time_thesis_method(model, steps: int) -> dict:
+    """The thesis's method from the same grown foam, ``steps`` steps, each timed."""
+    state, times = initial_state(model), []
+    for _ in range(steps):
+        t = time.perf_counter()
+        state = thesis_step(model, state)
+        times.append(time.perf_counter() - t)
+    return step_stats(times)
 
 
-def _save(path: str, state, calm: int) -> None:
-    """Written whole or not at all (atomic_path): an interrupted settle keeps its last
-    checkpoint."""
-    from ..atomic import atomic_path
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, p=state.p, v=state.v, t=state.t, step=state.step, calm=calm)
+def _rss_bytes() -> int:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
-def settled_state(model, n: int, max_steps: int | None, use_cache: bool):
-    """A foam of n bubbles stepped from its random start until it is at rest or settled
-    (step_until_still), or for ``max_steps``: (state, steps taken, calm). Cached on disk:
-    settling is not timed. ``max_steps`` None: a large foam's long settle, as far as
-    ``foamsim bench --settle-more`` has taken it (SETTLE_STEPS_LARGE steps if never)."""
-    path = _cache_path(n, max_steps)
-    cached = _load(path, model) if use_cache else None
-    if cached is not None:
-        return cached[0], cached[0].step, cached[1]
-    steps = SETTLE_STEPS_LARGE if max_steps is None else max_steps
-    state, _, calm = step_until_still(FoamSolver(model), initial_state(model), steps)
-    if use_cache:
-        _save(path, state, calm)
-    return state, state.step, calm
+def _peak_bytes() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024     # Linux: kB
 
 
-def settle_more(minutes: float, echo=None, sizes=None, max_steps: int | None = None) -> list[dict]:
-    """Settle the large bench foams (more than MAX_SETTLED_SIZE bubbles) on from where the
-    cache has them, for ``minutes`` (and at most ``max_steps`` steps each), with a
-    checkpoint every CHECKPOINT_EVERY steps: a foam that takes hours to settle is settled
-    in sittings, interrupted or not. A sitting starts a fresh finder (every wall decided
-    on the present positions) and fresh past solutions; the steps go on counting."""
-    sizes = [n for n in FULL_SIZES if n > MAX_SETTLED_SIZE] if sizes is None else sizes
-    deadline = time.monotonic() + 60.0 * minutes
-    out = []
-    for n in sizes:
-        _, model = bench_model(n)
-        state, begun, calm = settled_state(model, n, None, use_cache=True)
-        path = _cache_path(n, None)
-        last = {"t": time.monotonic(), "step": state.step}
+def time_drawing(ctx, scene, model, state, solver) -> dict:
+    """Frames/s of drawing the state alone and of a step + drawing, 1280x720, smoke on."""
+    from ..pipeline import scene_extent
+    from ..render.draw import Renderer
+    from ..render.environment import resolve_environment
+    from ..walls.frame import frame_walls
+    renderer = Renderer(ctx, 1280, 720, samples=4, smoke=True, environment=resolve_environment("default"),
+                        curved=solver.volumes is not None)
+    smoky = np.zeros(model.n, bool)
+    smoky[::10] = True
+    cam = scene.data["camera"]
+    box = {"s": state}
+    extent = scene_extent(state.p, solver.radii(state), cam["target"])
 
-        def checkpoint(s, c):
-            _save(path, s, c)
-            if echo:
-                now = time.monotonic()
-                move = np.linalg.norm(s.v, axis=1) * model.params.dt / model.radii   # the last step's
-                echo(f"  {n} bubbles: step {s.step}, {'settled' if c >= SETTLED_FOR else 'moving'}, "
-                     f"last step's move median {np.median(move):.1e} r, max {move.max():.1e} r; "
-                     f"{(now - last['t']) / max(s.step - last['step'], 1):.1f} s a step")
-                last.update(t=now, step=s.step)
-        state, _, calm = step_until_still(FoamSolver(model), state,
-                                          10 ** 9 if max_steps is None else max_steps,
-                                          calm, deadline, checkpoint)
-        out.append({"bubbles": n, "from_step": begun, "to_step": state.step,
-                    "settled": calm >= SETTLED_FOR})
+    def draw():
+        s = box["s"]
+        radii = solver.radii(s)
+        i, j, _ = solver.finder.springs(s.p, s.alive, radii)
+        curvature = (solver.finder.wall_curvatures(radii, s.alive, i, j)
+                     if solver.volumes is not None else None)
+        walls = frame_walls(s.p, radii, smoky, i, j, curvature)
+        renderer.draw(s.p, radii, smoky, s.alive, walls, cam, 0.0, extent)
+
+    def both():
+        box["s"] = solver.step(box["s"])
+        draw()
+    out = {}
+    for name, fn in (("draw", draw), ("sim_and_draw", both)):
+        fn()                                           # warm-up: shader compile, buffers
+        times = []
+        for _ in range(DRAW_FRAMES):
+            t = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t)
+        out[name] = step_stats(times)
     return out
 
 
-def settle_steps(n: int, quick: bool) -> int | None:
-    """The most steps a bench foam of n bubbles settles before it is timed (not timed
-    themselves): 1,000 bubbles settle in some 400 steps, 10,000 within the 1,500 (~10
-    minutes); a larger one takes hours and is timed as far as its long settle has come
-    (None: SETTLE_STEPS_LARGE, then in sittings of ``foamsim bench --settle-more``)."""
-    if n <= 1:
-        return 0
-    if quick:
-        return 20
-    return MAX_SETTLE_STEPS if n <= MAX_SETTLED_SIZE else None
+def time_row(n: int, quick: bool, ctx=None, echo=None) -> dict:
+    """One row of the table (the module's docstring says what each figure is)."""
+    gc.collect()
+    rss0, peak0 = _rss_bytes(), _peak_bytes()
+    scene, model = bench_scene(n)
+    moving_steps = QUICK_MOVING_STEPS if quick else MOVING_STEPS
+    stepper = Stepper(model)
+    moving = [stepper.step() for _ in range(moving_steps)]
+    row = {"bubbles": n, "moving": step_stats(moving),
+           "contacts": stepper.solver.last.contacts}
+    # settle: on until settled, at most the row's time (quick: steps)
+    t0, taken = time.perf_counter(), 0
+    deadline = t0 + 60.0 * SETTLE_MINUTES.get(n, 2.0)
+    while stepper.calm < SETTLED_FOR:
+        if (quick and taken >= QUICK_SETTLE_STEPS) or (not quick and time.perf_counter() > deadline):
+            break
+        stepper.step()
+        taken += 1
+    settled = stepper.calm >= SETTLED_FOR
+    row["settle"] = {"steps": moving_steps + taken, "seconds": float(sum(moving) + time.perf_counter() - t0),
+                     "settled": settled}
+    if settled:
+        row["settled"] = step_stats([stepper.step() for _ in range(QUICK_SETTLED_STEPS if quick
+                                                                   else SETTLED_STEPS)])
+    if echo:
+        echo(f"    {n} bubbles: moving {row['moving'].get('steps_per_s', 0):.3g} steps/s, "
+             f"{'settled' if settled else 'not settled'} after {row['settle']['steps']} steps "
+             f"({row['settle']['seconds']:.0f} s)")
+    if n >= MEMORY_FROM:
+        peak = _peak_bytes()
+        row["memory_bytes_per_bubble"] = (peak - rss0) / n if peak > peak0 else None
+    if n <= THESIS_METHOD_LIMIT:
+        row["thesis_method"] = time_thesis_method(model, moving_steps)
+        row["speedup_vs_thesis_method"] = (row["moving"]["steps_per_s"]
+                                           / row["thesis_method"]["steps_per_s"])
+    if ctx is not None and n <= DRAW_LIMIT:
+        row.update(time_drawing(ctx, scene, model, stepper.state, stepper.solver))
+    if n in THESIS_FPS:
+        ref = THESIS_FPS[n]
+        row.update(thesis_cholesky_on=ref[0], thesis_cholesky_off=ref[1],
+                   thesis_gpu_cg_on=ref[2], thesis_gpu_cg_off=ref[3])
+    return row
 
 
-def _throughput(fn, min_time: float, min_reps: int) -> float:
-    """Calls per second over a run of calls (at least ``min_reps``, ``min_time``): what
-    stepping a foam on costs, the steps that decide walls again included."""
-    fn()                                   # warm-up
-    total, reps = 0.0, 0
-    while reps < min_reps or total < min_time:
-        t = time.perf_counter()
-        fn()
-        total, reps = total + time.perf_counter() - t, reps + 1
-    return reps / total
+COMPILE_PROBE = """
+import time
+t = time.perf_counter()
+from foamcli.bench.timing import bench_model
+from foamcli.sim.model import initial_state
+from foamcli.sim.solver import FoamSolver
+model = bench_model(30)
+solver = FoamSolver(model)
+solver.step(initial_state(model))
+print(time.perf_counter() - t)
+"""
 
 
-def _rate(fn, min_time: float, max_reps: int) -> float:
-    """Calls per second: best of repeated calls until ``min_time`` has passed."""
-    fn()                                   # warm-up (caches, shader compile)
-    best, total, reps = np.inf, 0.0, 0
-    while reps < max_reps and (total < min_time or reps < 2):
-        t = time.perf_counter()
-        fn()
-        dt = time.perf_counter() - t
-        best, total, reps = min(best, dt), total + dt, reps + 1
-    return 1.0 / best
+def compile_seconds() -> dict:
+    """Seconds to import foamsim and take a first step in a fresh interpreter: with an
+    empty numba cache (the first run on a machine: every kernel compiled), then with the
+    cache that run left."""
+    out = {}
+    with tempfile.TemporaryDirectory(prefix="foamsim-numba-") as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for name in ("first_run_s", "cached_s"):
+            res = subprocess.run([sys.executable, "-c", COMPILE_PROBE], env=env, capture_output=True,
+                                 text=True, timeout=600)
+            out[name] = float(res.stdout.split()[-1]) if res.returncode == 0 else None
+    return out
 
 
-def run_timing(quick: bool, ctx=None, echo=None, sizes=None) -> list[dict]:
-    """The timing rows for ``sizes`` (default: QUICK_SIZES or FULL_SIZES)."""
+def run_timing(quick: bool, ctx=None, echo=None, sizes=None) -> dict:
+    """{rows, compile, criteria}: a row per size (default: QUICK_SIZES or FULL_SIZES)."""
     sizes = sizes or (QUICK_SIZES if quick else FULL_SIZES)
-    min_time = 0.3 if quick else 2.0
-    renderer = None
     rows = []
     for n in sizes:
         if echo:
             echo(f"  timing {n} bubbles ...")
-        sc, model = bench_model(n)
-        state, settled_for, calm = settled_state(model, n, settle_steps(n, quick), use_cache=not quick)
-        solver = FoamSolver(model)
-        # a fresh finder decides every wall on the present positions, where the settling
-        # run's were up to the reuse distance old: the foam shifts a little and settles
-        # again before it is timed (untimed, counted in the steps it settled); a large foam
-        # still moving would take hours
-        unsettled_large = n > MAX_SETTLED_SIZE and calm < SETTLED_FOR
-        state, again, _ = step_until_still(solver, state, 0 if quick or unsettled_large else SETTLE_AGAIN)
-        settled_for += again
-        history = (list(solver.past.changes), solver.past.resting)   # CG's past at ``state``
-        box = {"s": state}
-        moves = []
-
-        def sim():
-            before = box["s"].p
-            box["s"] = solver.step(box["s"])
-            moves.append(np.linalg.norm(box["s"].p - before, axis=1) / model.radii)
-        # at least 20 steps where a step may take seconds (a large foam, or one still moving:
-        # a 100,000-bubble step costs ~0.5 s at rest, ~10 s while most bubbles move)
-        steps_per_s = _throughput(sim, 2.5 * min_time, 20 if n > MAX_SETTLED_SIZE else 50)
-        timed = np.array(moves)
-        row = {"bubbles": n, "sim_steps_per_s": steps_per_s, "settle_steps": settled_for,
-               # how the foam moved while it was timed
-               "foam": how_still(timed) if n > 1 else "–", "max_move": float(timed.max()),
-               "median_move": float(np.median(timed)), "cg_iterations": solver.last.cg_iterations,
-               "contacts": solver.last.contacts}
-        # the floor a foam at rest reaches: steps from one state, so every contact decision
-        # and the matrix layout are reused (what the settling foam still re-decides is the
-        # rest); each from the state's own past solutions, or CG would start at the answer
-        resting = FoamSolver(model)
-
-        def rest_step():
-            resting.past.changes[:], resting.past.resting = history
-            resting.step(state)
-        row["sim_resting_steps_per_s"] = _rate(rest_step, min_time, 50 if n < 10_000 else 10)
-        if n <= THESIS_METHOD_LIMIT:
-            tbox = {"s": state}
-
-            def dense():
-                tbox["s"] = thesis_step(model, tbox["s"])
-            row["thesis_method_steps_per_s"] = _rate(dense, min_time, 20)
-            row["speedup_vs_thesis_method"] = steps_per_s / row["thesis_method_steps_per_s"]
-        if ctx is not None and n <= DRAW_LIMIT:
-            from ..render.draw import Renderer
-            from ..walls.frame import frame_walls
-            from ..render.environment import resolve_environment
-            from ..sim.contacts import ContactFinder
-            if renderer is None:
-                renderer = Renderer(ctx, 1280, 720, samples=4, smoke=True,
-                                    environment=resolve_environment("default"))
-            cam = sc.data["camera"]
-            finder = ContactFinder(model.radii, "walls")
-            smoky = np.zeros(n, bool)
-            smoky[::10] = True                       # everything on: some smoky bubbles too
-            extent = float(np.max(np.linalg.norm(box["s"].p, axis=1) + model.radii))
-
-            def draw_only():
-                s = box["s"]
-                walls = frame_walls(s.p, model.radii, smoky, *finder.find(s.p, s.alive))
-                renderer.draw(s.p, model.radii, smoky, s.alive, walls, cam, 0.0, extent)
-
-            def both():
-                sim()
-                draw_only()
-            row["draw_fps"] = _rate(draw_only, min_time, 30)
-            row["sim_and_draw_fps"] = _rate(both, min_time, 30)
-        if n in THESIS_FPS:
-            ref = THESIS_FPS[n]
-            row.update(thesis_cholesky_on=ref[0], thesis_cholesky_off=ref[1],
-                       thesis_gpu_cg_on=ref[2], thesis_gpu_cg_off=ref[3])
-        rows.append(row)
-    return rows
+        rows.append(time_row(n, quick, ctx, echo))
+    return {"rows": rows, "compile": compile_seconds(),
+            "foam": "foam: [{count: n, radius: [0.02, 0.05], seed: 11}], every other key the "
+                    "scene default (gravity on, volume: preserve, contacts: walls, dt 0.01)",
+            "moving_steps": QUICK_MOVING_STEPS if quick else MOVING_STEPS,
+            "settled_steps": QUICK_SETTLED_STEPS if quick else SETTLED_STEPS,
+            "settle_limit": (f"{QUICK_SETTLE_STEPS} steps" if quick else
+                             ", ".join(f"{n:,} bubbles {m:g} min" for n, m in SETTLE_MINUTES.items())
+                             + ", smaller foams 2 min"),
+            "settled_when": (f"for {SETTLED_FOR} steps in a row, each step's moves less the "
+                             f"foam's rigid motion: median < {CALM_MOVE:g} radii, largest < "
+                             f"{CREEP_MOVE:g} radii")}

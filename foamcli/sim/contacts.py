@@ -20,6 +20,7 @@ from ..walls.cells import Cells, FaceGeometry, cells, curvature
 from ..walls.faces import FACE_RAMP, VISIBILITY_SLACK
 from ..walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, overlap_graph
 from .neighbours import NeighbourList
+from .rigid import fit_rigid
 from .springs import SpringSet
 
 REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
@@ -148,10 +149,7 @@ class ContactFinder:
         if np.count_nonzero(both) < 1:
             return (p - self.frame[1]) @ self.frame[0]
         before, now = last[0][both], p[both]
-        c_before, c_now = before.mean(axis=0), now.mean(axis=0)
-        u, _, vt = np.linalg.svd((before - c_before).T @ (now - c_now))
-        flip = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-        turn = vt.T @ np.diag([1.0, 1.0, flip]) @ u.T         # now - c_now ≈ turn (before - c_before)
+        turn, c_before, c_now = fit_rigid(before, now)       # now - c_now ≈ turn (before - c_before)
         rotation, shift = self.frame
         moved = (turn @ rotation, turn @ (shift - c_before) + c_now)
         ref = self._vis_p[both]
