@@ -148,15 +148,30 @@ def simulate(scene, output, every):
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True, max=1000),
               help="Override render.fps.")
 @click.option("--wireframe/--no-wireframe", default=None, help="Override render.wireframe.")
+@click.option("--workers", type=click.IntRange(min=1), metavar="N",
+              help="Draw on a local Dask cluster of N worker processes (foamsim[farm]).")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Draw on the workers of a running Dask scheduler, e.g. tcp://10.0.0.5:8786.")
 def render(scene, output, fmt, quality, trajectory, frame_range, skip_existing, crf, size, fps,
-           wireframe):
+           wireframe, workers, scheduler):
     """Simulate and draw a scene (default: the built-in Bubble Show) to MP4, GIF or PNGs."""
     def body():
         from .pipeline import plan_render, run_render
+        if workers and scheduler:
+            raise SceneError("give --workers (a local cluster) or --scheduler (a running "
+                             "one), not both", "--workers")
+        if workers or scheduler:
+            from .farm import import_distributed
+            import_distributed()          # exit 2 with the install command, before any work
         job = plan_render(scene, output, fmt=fmt, quality=quality, trajectory=trajectory,
                           frames=frame_range, skip_existing=skip_existing, crf=crf, size=size,
                           fps=fps, wireframe=wireframe)
-        run_render(job, progress=show_progress())
+        if workers or scheduler:
+            from .farm import farm_client, run_farm_render
+            with farm_client(workers, scheduler) as client:
+                run_farm_render(job, client, progress=show_progress())
+        else:
+            run_render(job, progress=show_progress())
     _run(body)
 
 
@@ -174,11 +189,15 @@ def encode(pattern, output, fps, crf):
 
 
 @main.command()
-def doctor():
+@click.option("--workers", type=click.IntRange(min=1), metavar="N",
+              help="Also start a local Dask cluster of N workers and check each can draw.")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Also check the workers of this running Dask scheduler.")
+def doctor(workers, scheduler):
     """Report GL, EGL, ffmpeg and package versions, with a hint for each problem."""
     def body():
         from .doctor import run_doctor
-        ok = run_doctor(click.echo)
+        ok = run_doctor(click.echo, workers=workers, scheduler=scheduler)
         sys.exit(0 if ok else EXIT_FAILURE)
     _run(body)
 
@@ -186,7 +205,7 @@ def doctor():
 @main.command()
 @click.option("--quick", is_flag=True, help="Small sizes, few steps, one run each (for CI).")
 @click.option("--section", "sections", multiple=True,
-              type=click.Choice(["timing", "accuracy", "stability", "library"]),
+              type=click.Choice(["timing", "accuracy", "stability", "library", "farm"]),
               help="Run only these sections (repeatable).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON document instead of tables.")
 @click.option("--csv", "csv_dir", type=click.Path(file_okay=False), help="Write CSV tables here.")

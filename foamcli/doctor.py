@@ -52,7 +52,40 @@ def ffmpeg_report() -> dict:
     return {"path": exe, "version": first}
 
 
-def run_doctor(echo) -> bool:
+def farm_report(echo, workers: int | None, scheduler: str | None) -> bool:
+    """Can this machine be a farm worker (Dask installed, GL usable), and, given a cluster,
+    can each of its workers draw? Prints a line each; returns whether all is well."""
+    ver = _version("distributed")
+    if ver == "missing":
+        from .farm import INSTALL
+        echo(f"  {'!! ' if workers or scheduler else '-- '}dask.distributed missing: "
+             f"rendering on many machines needs {INSTALL}")
+        return not (workers or scheduler)
+    echo(f"  ok dask.distributed {ver}: this machine can be a worker "
+         "(`dask worker tcp://SCHEDULER:8786 --nthreads 1`)")
+    if not (workers or scheduler):
+        return True
+    from .farm import farm_client, worker_report
+    with farm_client(workers, scheduler) as client:
+        reports = client.run(worker_report)
+    ok = True
+    for addr, rep in sorted(reports.items()):
+        if "error" in rep:
+            ok = False
+            echo(f"  !! worker {rep['name']}: {rep['error']}")
+            echo(f"     hint: {rep['hint']}")
+        else:
+            echo(f"  ok worker {rep['name']}: foamsim {rep['foamsim']}, {rep['renderer']} | "
+                 f"{rep['version']}")
+    from . import __version__
+    if len({rep["foamsim"] for rep in reports.values()} | {__version__}) > 1:
+        ok = False
+        echo(f"  !! the workers' foamsim differs from this one ({__version__}): install the same "
+             "version everywhere, or their frames will not match")
+    return ok
+
+
+def run_doctor(echo, workers: int | None = None, scheduler: str | None = None) -> bool:
     ok = True
     echo(f"foamsim {_version('foamsim')} on Python {platform.python_version()} "
          f"({platform.system()} {platform.machine()})")
@@ -80,6 +113,7 @@ def run_doctor(echo) -> bool:
         echo(f"     hint: {ff['hint']}")
     else:
         echo(f"  ok ffmpeg         {ff['version']}")
+    ok &= farm_report(echo, workers, scheduler)
     echo("all good" if ok else "problems found (see hints above)")
     return ok
 

@@ -170,10 +170,10 @@ class PngSequenceWriter:
         os.makedirs(folder, exist_ok=True)
 
     def write(self, index: int, image: np.ndarray) -> None:
-        from PIL import Image
+        data = png_bytes(image)
         with atomic_path(frame_path(self.pattern, index)) as tmp:
             with open(tmp, "wb") as fh:
-                Image.fromarray(image).save(fh, format="PNG", compress_level=6)
+                fh.write(data)
                 fh.flush()
                 os.fsync(fh.fileno())
 
@@ -182,6 +182,26 @@ class PngSequenceWriter:
 
     def abort(self) -> None:
         pass             # the frames written are whole; the one being written was removed
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """One frame as a PNG file's bytes: the encoding every PNG foamsim writes uses (a farm's
+    workers send frames this way, so their files equal a single render's byte for byte)."""
+    import io
+
+    from PIL import Image
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG", compress_level=6)
+    return buf.getvalue()
+
+
+def png_image(data: bytes) -> np.ndarray:
+    """The (h, w, 3) uint8 pixels of PNG bytes (png_bytes's inverse)."""
+    import io
+
+    from PIL import Image
+    with Image.open(io.BytesIO(data)) as im:
+        return np.asarray(im.convert("RGB"))
 
 
 def open_writer(fmt: str, path: str, width: int, height: int, fps: float, crf: int):

@@ -26,7 +26,7 @@ def test_the_quick_bench_runs_in_under_five_minutes(report):
 
 
 def test_report_has_every_section(report):
-    assert {"machine", "timing", "accuracy", "stability", "library"} <= set(report)
+    assert {"machine", "timing", "accuracy", "stability", "library", "farm"} <= set(report)
     m = report["machine"]
     assert m["cores"] >= 1 and m["cpu"]
     assert m["gl"]["renderer"] and m["gl"]["version"]
@@ -134,6 +134,16 @@ def test_every_shipped_scene_is_rendered_end_to_end(report):
         parts = r["simulate_s"] + r["draw_s"] + r["encode_s"]
         assert min(r["simulate_s"], r["draw_s"], r["encode_s"]) > 0 and parts <= r["total_s"]
         assert r["output_fps"] == pytest.approx(r["frames"] / r["total_s"])
+
+
+def test_the_farm_row_renders_in_one_process_and_on_1_and_2_local_workers(report):
+    f = report["farm"]
+    assert "skipped" not in f, f.get("skipped")         # make test installs foamsim[farm]
+    assert [r["workers"] for r in f["rows"]] == [0, 1, 2]
+    assert f["frames"] == 20 and f["scene"] == "bubble-show-cube.yaml"
+    for r in f["rows"]:
+        assert r["seconds"] > 0 and r["fps"] == pytest.approx(f["frames"] / r["seconds"])
+    assert all(r["cluster_start_s"] > 0 for r in f["rows"][1:])
 
 
 def test_the_readme_block_is_rewritten_between_its_markers_only(report, tmp_path):

@@ -9,7 +9,7 @@ import time
 from .machine import machine_info, memory_pass_ms
 
 
-SECTIONS = ("timing", "accuracy", "stability", "library")
+SECTIONS = ("timing", "accuracy", "stability", "library", "farm")
 README_BEGIN = "<!-- bench:begin (make bench writes this block from foamsim bench's own report) -->"
 README_END = "<!-- bench:end -->"
 
@@ -18,7 +18,7 @@ def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, 
               sizes=None, readme=None) -> dict:
     log = (lambda msg: None) if as_json else echo
     ctx = None
-    if "timing" in sections or "library" in sections:
+    if {"timing", "library", "farm"} & set(sections):
         from ..errors import NoGLError
         from ..render.context import make_context
         try:
@@ -41,6 +41,9 @@ def run_bench(quick: bool, sections, as_json: bool, csv_dir, md_file, plot_dir, 
     if "library" in sections and ctx is not None:
         from .library import run_library
         report["library"] = {"rows": run_library(quick, ctx, echo=log)}
+    if "farm" in sections and ctx is not None:
+        from .farm import run_farm
+        report["farm"] = run_farm(quick, ctx, echo=log)
     report["machine"]["memory_pass_ms"]["end"] = memory_pass_ms()
     report["finished"] = time.strftime("%Y-%m-%d %H:%M:%S")
     if as_json:
@@ -166,6 +169,24 @@ def library_table(rows) -> str:
                     r["encode_s"], r["total_s"], r["total_spread_s"], r["output_fps"]] for r in rows])
 
 
+def farm_table(f) -> str:
+    if "skipped" in f:
+        return f"(skipped: {f['skipped']})"
+    return _table(["render", "cluster start s", "render s", "spread s", "frames/s"],
+                  [[r["how"], r["cluster_start_s"], r["seconds"], r["spread_s"], r["fps"]]
+                   for r in f["rows"]])
+
+
+def farm_caption(f) -> str:
+    if "skipped" in f:
+        return ""
+    return (f"`foamsim render {f['scene']} --frames 0-{f['frames'] - 1} -o show.mp4` "
+            f"({f['size']}), in one process and with `--workers N` (a local Dask cluster); "
+            f"median of {f['repeats']}, the cluster's start apart. On one machine llvmpipe "
+            "already draws on every core, so local workers gain little: the farm is for "
+            "many machines.")
+
+
 def stability_tables(s) -> str:
     parts = []
     for name, rows in s["sweeps"].items():
@@ -211,6 +232,9 @@ def markdown(report, figures=()) -> str:
                   "median of the renders, spread = max - min of the total"
                   + (" (--quick: its first frames, once)" if report["quick"] else "") + ".", "",
                   library_table(report["library"]["rows"]), ""]
+    if "farm" in report:
+        lines += ["## Rendering on a farm", "", farm_caption(report["farm"]), "",
+                  farm_table(report["farm"]), ""]
     for title, path in figures:
         lines += [f"![{title}]({path})", ""]
     return "\n".join(lines)
@@ -242,6 +266,8 @@ def write_csv(report, folder: str) -> None:
         _write_rows(os.path.join(folder, "timing.csv"), report["timing"]["rows"])
     if "library" in report:
         _write_rows(os.path.join(folder, "library.csv"), report["library"]["rows"])
+    if report.get("farm", {}).get("rows"):
+        _write_rows(os.path.join(folder, "farm.csv"), report["farm"]["rows"])
     if "accuracy" in report:
         _write_rows(os.path.join(folder, "accuracy.csv"),
                     [{"scene": name, **r} for name, sc in report["accuracy"]["scenes"].items()
@@ -265,6 +291,8 @@ def readme_block(report) -> str:
     if "library" in report:
         lines += ["How long `foamsim render scenes/X.yaml -o X.mp4` takes:", "",
                   library_table(report["library"]["rows"]), ""]
+    if "farm" in report:
+        lines += [farm_caption(report["farm"]), "", farm_table(report["farm"]), ""]
     if "timing" in report:
         t = report["timing"]
         lines += [f"The simulation of a freshly grown foam with the scene defaults (gravity on): "

@@ -46,7 +46,7 @@ class Renderer:
     """Draws frames of one size and feature set; reuse it for every frame of a render."""
 
     def __init__(self, ctx, width: int, height: int, *, samples: int = 4,
-                 environment: str | None = None, smoke: bool = False, walls: bool = True,
+                 environment: str | tuple | None = None, smoke: bool = False, walls: bool = True,
                  wireframe: bool = False, surfaces: str = "exact", wall_buffer: bool | None = None,
                  curved: bool = False):
         import moderngl
@@ -73,8 +73,9 @@ class Renderer:
         self._programs: dict = {}
         self.env_texture = None
         if environment is not None:
+            # a cube-map folder, or its faces already read (a farm's workers get them so)
             from .environment import load_faces
-            size, faces = load_faces(environment)
+            size, faces = load_faces(environment) if isinstance(environment, str) else environment
             # an sRGB texture: the sampler decodes to linear (a per-sample pow in the shader
             # cost more than the rest of the lookup), and filters and mip-maps in linear light
             self.env_texture = ctx.texture_cube((size, size), 3, b"".join(faces),
