@@ -148,12 +148,16 @@ def simulate(scene, output, every):
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True, max=1000),
               help="Override render.fps.")
 @click.option("--wireframe/--no-wireframe", default=None, help="Override render.wireframe.")
+@click.option("--preview", type=click.Path(dir_okay=False),
+              help="Also write a contact sheet: a PNG grid of frames with their times.")
+@click.option("--preview-frames", default=12, show_default=True, type=click.IntRange(1, 100),
+              help="How many frames, evenly spread, the contact sheet shows.")
 @click.option("--workers", type=click.IntRange(min=1), metavar="N",
               help="Draw on a local Dask cluster of N worker processes (foamsim[farm]).")
 @click.option("--scheduler", metavar="ADDRESS",
               help="Draw on the workers of a running Dask scheduler, e.g. tcp://10.0.0.5:8786.")
 def render(scene, output, fmt, quality, trajectory, frame_range, skip_existing, crf, size, fps,
-           wireframe, workers, scheduler):
+           wireframe, preview, preview_frames, workers, scheduler):
     """Simulate and draw a scene (default: the built-in Bubble Show) to MP4, GIF or PNGs."""
     def body():
         from .pipeline import plan_render, run_render
@@ -165,13 +169,35 @@ def render(scene, output, fmt, quality, trajectory, frame_range, skip_existing, 
             import_distributed()          # exit 2 with the install command, before any work
         job = plan_render(scene, output, fmt=fmt, quality=quality, trajectory=trajectory,
                           frames=frame_range, skip_existing=skip_existing, crf=crf, size=size,
-                          fps=fps, wireframe=wireframe)
+                          fps=fps, wireframe=wireframe, preview=preview,
+                          preview_frames=preview_frames)
         if workers or scheduler:
             from .farm import farm_client, run_farm_render
             with farm_client(workers, scheduler) as client:
                 run_farm_render(job, client, progress=show_progress())
         else:
             run_render(job, progress=show_progress())
+    _run(body)
+
+
+@main.command()
+@click.argument("scene", required=False, type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, help="show.glb: an animated glTF 2.0 binary.")
+@click.option("--trajectory", type=click.Path(dir_okay=False),
+              help="Export this saved trajectory instead of simulating.")
+@click.option("--frames", "frame_range", type=FrameRange(), help="Only frames A..B (inclusive).")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True, max=1000),
+              help="Frames per second of simulated time (default: render.fps).")
+@click.option("--cells", type=click.Path(file_okay=False),
+              help="Also write the cells as drawn, one PLY mesh per frame, into this folder.")
+def export(scene, output, trajectory, frame_range, fps, cells):
+    """Export a show (default: the built-in Bubble Show) as an animated glTF for Blender,
+    Houdini or a web viewer."""
+    def body():
+        from .export import plan_export, run_export
+        job = plan_export(scene, output, trajectory=trajectory, frames=frame_range, fps=fps,
+                          cells=cells)
+        run_export(job, progress=show_progress())
     _run(body)
 
 

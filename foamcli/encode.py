@@ -184,6 +184,84 @@ class PngSequenceWriter:
         pass             # the frames written are whole; the one being written was removed
 
 
+class ContactSheet:
+    """A PNG grid of some of the frames, each labelled with its number and time: a quick
+    look at a render without playing it. It keeps a thumbnail of each frame in ``picks``
+    and writes the sheet whole when the render closes."""
+
+    THUMB_WIDTH = 320            # pixels across a thumbnail
+    COLUMNS = 4
+
+    def __init__(self, path: str, picks: list[int], fps: float, width: int, height: int):
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise FoamError(f"foamsim: cannot write {path}: folder {folder} does not exist")
+        self.path, self.picks, self.fps = path, set(picks), fps
+        scale = min(1.0, self.THUMB_WIDTH / width)
+        self.thumb = (max(1, round(width * scale)), max(1, round(height * scale)))
+        self._thumbs: dict = {}
+
+    @staticmethod
+    def pick(frames: list[int], count: int) -> list[int]:
+        """``count`` frames spread evenly over ``frames``, the first and the last among them."""
+        if len(frames) <= count:
+            return list(frames)
+        at = np.unique(np.round(np.linspace(0, len(frames) - 1, count)).astype(int))
+        return [frames[k] for k in at]
+
+    def write(self, index: int, image: np.ndarray) -> None:
+        if index in self.picks:
+            from PIL import Image
+            self._thumbs[index] = Image.fromarray(image).resize(self.thumb, Image.Resampling.LANCZOS)
+
+    def close(self) -> None:
+        from PIL import Image, ImageDraw, ImageFont
+        if not self._thumbs:
+            return
+        label_h, gap = 22, 4
+        cols = min(self.COLUMNS, len(self._thumbs))
+        rows = -(-len(self._thumbs) // cols)
+        w, h = self.thumb
+        sheet = Image.new("RGB", (cols * (w + gap) + gap, rows * (h + label_h + gap) + gap), (24, 24, 28))
+        draw = ImageDraw.Draw(sheet)
+        font = ImageFont.load_default(size=14)
+        for k, index in enumerate(sorted(self._thumbs)):
+            x, y = gap + (k % cols) * (w + gap), gap + (k // cols) * (h + label_h + gap)
+            sheet.paste(self._thumbs[index], (x, y))
+            draw.text((x + 2, y + h + 3), f"frame {index}   t = {index / self.fps:.3f} s",
+                      fill=(230, 230, 230), font=font)
+        with atomic_path(self.path) as tmp:
+            sheet.save(tmp, format="PNG")
+
+    def abort(self) -> None:
+        self._thumbs = {}
+
+
+class Sinks:
+    """Several sinks fed the same frames (a video and its contact sheet), as one sink."""
+
+    def __init__(self, *sinks):
+        self.sinks = sinks
+
+    def write(self, index: int, image: np.ndarray) -> None:
+        for sink in self.sinks:
+            sink.write(index, image)
+
+    def close(self) -> None:
+        for k, sink in enumerate(self.sinks):
+            try:
+                sink.close()
+            except BaseException:
+                for later in self.sinks[k + 1:]:
+                    later.abort()
+                raise
+
+    def abort(self) -> None:
+        for sink in self.sinks:
+            with contextlib.suppress(Exception):
+                sink.abort()
+
+
 def png_bytes(image: np.ndarray) -> bytes:
     """One frame as a PNG file's bytes: the encoding every PNG foamsim writes uses (a farm's
     workers send frames this way, so their files equal a single render's byte for byte)."""

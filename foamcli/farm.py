@@ -26,9 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .encode import frame_path, open_writer, png_bytes, png_image
+from .encode import frame_path, png_bytes, png_image
 from .errors import EXIT_FAILURE, FoamError, NoGLError, SceneError
-from .pipeline import FrameState, RenderJob, check_gl_size, frame_states, scene_environment
+from .pipeline import (FrameState, RenderJob, check_gl_size, frame_states, open_sink,
+                       scene_environment)
 from .progress import Progress
 
 INSTALL = "pip install 'foamsim[farm]'"
@@ -133,7 +134,7 @@ def run_farm_render(job: RenderJob, client, progress: bool = False) -> list[int]
         environment = load_faces(folder)
     else:
         environment = None
-    show = _Show(dataclasses.replace(job, trajectory=None), environment, states,
+    show = _Show(dataclasses.replace(job, trajectory=None, preview=None), environment, states,
                  uuid.uuid4().hex, __version__)
     [show_future] = client.scatter([show], broadcast=True)
     size = int(np.clip(np.ceil(len(todo) / (CHUNKS_PER_WORKER * workers)), 1, MAX_CHUNK))
@@ -145,7 +146,7 @@ def run_farm_render(job: RenderJob, client, progress: bool = False) -> list[int]
     ready: dict = {}               # lo -> PNG bytes of frames lo..hi-1, waiting for earlier ones
     finished = distributed.as_completed(loop=client.loop)
     written: list[int] = []
-    writer = open_writer(job.fmt, job.output, job.width, job.height, job.fps, job.crf)
+    writer = open_sink(job, todo)
     bar = Progress(f"rendering {os.path.basename(job.output)} on {workers} workers", len(todo),
                    enabled=progress)
 

@@ -21,7 +21,7 @@ from typing import Iterator
 import numpy as np
 
 from . import limits
-from .encode import check_size, format_of, frame_path, open_writer
+from .encode import ContactSheet, Sinks, check_size, format_of, frame_path, open_writer
 from .errors import LimitError, SceneError
 from .progress import Progress
 from .resources import default_scene_path
@@ -44,6 +44,8 @@ class RenderJob:
     frames: list                 # frame indices to draw, in order
     trajectory: object = None    # a Trajectory, or None to simulate
     skip_existing: bool = False
+    preview: str | None = None   # a contact sheet's PNG besides the output, or None
+    preview_frames: int = 12     # how many frames the sheet shows
 
 
 @dataclass
@@ -55,7 +57,7 @@ class FrameState:
     radii: np.ndarray            # (n,) sphere radii, m
     smoky: np.ndarray            # (n,) bool
     alive: np.ndarray            # (n,) bool
-    pairs: tuple                 # (i, j): the bubbles that share a wall
+    pairs: tuple | None          # (i, j): the bubbles that share a wall (None: not asked for)
     extent: float                # scene_extent at the start: fixes near and far planes
     curvature: np.ndarray | None = None   # (m,) each wall's curvature, 1/m (None: flat)
 
@@ -63,7 +65,8 @@ class FrameState:
 def plan_render(scene_path, output: str, *, fmt: str | None = None, quality: str | None = None,
                 trajectory: str | None = None, frames: tuple | None = None,
                 skip_existing: bool = False, crf: int | None = None, size: tuple | None = None,
-                fps: float | None = None, wireframe: bool | None = None) -> RenderJob:
+                fps: float | None = None, wireframe: bool | None = None,
+                preview: str | None = None, preview_frames: int = 12) -> RenderJob:
     """A RenderJob for these settings (``frames``: (first, last) inclusive, ``size``:
     (width, height)), or a SceneError / LimitError saying what is wrong (exit 2)."""
     scene = load_scene(scene_path or default_scene_path(), render_limits=False)
@@ -79,6 +82,43 @@ def plan_render(scene_path, output: str, *, fmt: str | None = None, quality: str
     rate = float(fps) if fps else rate
     check_size(fmt, width, height, scene.error)
     check_frame_limits(scene, width, height, rate)
+    traj, todo = frames_to_take(scene, trajectory, frames, rate)
+    if skip_existing and fmt != "png":
+        raise SceneError("--skip-existing is for PNG sequences", "--skip-existing")
+    if fmt == "gif":
+        lim = limits.get("gif_bytes")
+        if len(todo) * width * height > lim.value:
+            raise LimitError(f"a GIF of {len(todo)} frames at {width}x{height} holds "
+                             f"{len(todo) * width * height:,} bytes in memory; {lim.hint()}"
+                             " (or render .mp4)", output)
+    if preview is not None:
+        if os.path.splitext(preview)[1].lower() != ".png":
+            raise SceneError("the contact sheet is a PNG: name it .png", "--preview")
+        if os.path.abspath(preview) == os.path.abspath(output):
+            raise SceneError("the contact sheet needs a name of its own, not the output's",
+                             "--preview")
+    return RenderJob(scene, output, fmt, width, height, rate, ren["crf"] if crf is None else crf,
+                     todo, traj, skip_existing, preview, preview_frames)
+
+
+def open_sink(job: RenderJob, frames: list[int]):
+    """The job's frame sink for ``frames`` (the ones to be drawn): its writer, and with
+    ``--preview`` a contact sheet fed the same frames."""
+    writer = open_writer(job.fmt, job.output, job.width, job.height, job.fps, job.crf)
+    if job.preview is None:
+        return writer
+    try:
+        sheet = ContactSheet(job.preview, ContactSheet.pick(frames, job.preview_frames), job.fps,
+                             job.width, job.height)
+    except BaseException:
+        writer.abort()
+        raise
+    return Sinks(writer, sheet)
+
+
+def frames_to_take(scene: Scene, trajectory: str | None, frames: tuple | None, rate: float):
+    """(the Trajectory or None to simulate, the frame indices asked for): the run's frames
+    at ``rate`` per second, or those of ``frames`` (first, last), checked."""
     traj = None
     if trajectory:
         from .sim.trajectory import Trajectory
@@ -91,17 +131,7 @@ def plan_render(scene_path, output: str, *, fmt: str | None = None, quality: str
     else:
         sim = scene.data["simulation"]
         total = frame_count(sim["steps"] * sim["dt"], rate)
-    todo = _frame_range(frames, total)
-    if skip_existing and fmt != "png":
-        raise SceneError("--skip-existing is for PNG sequences", "--skip-existing")
-    if fmt == "gif":
-        lim = limits.get("gif_bytes")
-        if len(todo) * width * height > lim.value:
-            raise LimitError(f"a GIF of {len(todo)} frames at {width}x{height} holds "
-                             f"{len(todo) * width * height:,} bytes in memory; {lim.hint()}"
-                             " (or render .mp4)", output)
-    return RenderJob(scene, output, fmt, width, height, rate, ren["crf"] if crf is None else crf,
-                     todo, traj, skip_existing)
+    return traj, _frame_range(frames, total)
 
 
 def _frame_range(frames: tuple | None, total: int) -> list[int]:
@@ -127,16 +157,17 @@ def scene_extent(p: np.ndarray, radii: np.ndarray, target) -> float:
 
 # -- scene → simulation → walls ---------------------------------------------------------------
 
-def frame_states(job: RenderJob, frames: list[int]) -> Iterator[FrameState]:
-    """Each frame's FrameState, in order: simulated, or read from the job's trajectory."""
+def frame_states(job: RenderJob, frames: list[int], walls: bool = True) -> Iterator[FrameState]:
+    """Each frame's FrameState, in order: simulated, or read from the job's trajectory.
+    ``walls=False``: positions and radii only (``pairs`` and ``curvature`` None)."""
     if job.trajectory is not None:
         yield from _trajectory_frames(job.trajectory, frames, job.fps,
-                                      job.scene.data["camera"]["target"])
+                                      job.scene.data["camera"]["target"], walls)
     else:
-        yield from _simulated_frames(job.scene, frames, job.fps)
+        yield from _simulated_frames(job.scene, frames, job.fps, walls)
 
 
-def _simulated_frames(scene: Scene, frames: list[int], fps: float):
+def _simulated_frames(scene: Scene, frames: list[int], fps: float, walls: bool = True):
     from .sim.model import build_model
     from .sim.run import iter_states
     from .sim.solver import FoamSolver
@@ -151,24 +182,31 @@ def _simulated_frames(scene: Scene, frames: list[int], fps: float):
         while k < len(frames) and steps[k] == state.step:
             # the springs at this state: the step from it reuses the decision
             radii = solver.radii(state)
-            i, j, _ = solver.finder.springs(state.p, state.alive, radii)
-            curvature = (solver.finder.wall_curvatures(radii, state.alive, i, j)
-                         if solver.volumes is not None else None)
+            pairs = curvature = None
+            if walls:
+                i, j, _ = solver.finder.springs(state.p, state.alive, radii)
+                pairs = (i, j)
+                curvature = (solver.finder.wall_curvatures(radii, state.alive, i, j)
+                             if solver.volumes is not None else None)
             yield FrameState(frames[k], frame_time(frames[k], fps), state.p, radii,
-                             model.smoky, state.alive, (i, j), extent, curvature)
+                             model.smoky, state.alive, pairs, extent, curvature)
             k += 1
         if k == len(frames):
             return
 
 
-def _trajectory_frames(tr, frames: list[int], fps: float, target):
+def _trajectory_frames(tr, frames: list[int], fps: float, target, walls: bool = True):
     from .sim.contacts import ContactFinder
     # sphere radii that are not the free ones: a run that kept the air, with curved walls
     curved = not np.array_equal(tr.sphere_radii, np.broadcast_to(tr.radii, tr.sphere_radii.shape))
-    finder = ContactFinder(tr.radii, with_geometry=curved)
+    finder = ContactFinder(tr.radii, with_geometry=curved) if walls else None
     extent = scene_extent(tr.positions[0], tr.sphere_radii[0], target)
     for f, k in zip(frames, nearest_records(tr.t, frames, fps)):
         radii, alive = tr.sphere_radii[k], tr.alive[k]
+        if not walls:
+            yield FrameState(f, frame_time(f, fps), tr.positions[k], radii, tr.smoky, alive,
+                             None, extent)
+            continue
         i, j, _ = finder.springs(tr.positions[k], alive, radii)
         yield FrameState(f, frame_time(f, fps), tr.positions[k], radii, tr.smoky, alive, (i, j),
                          extent, finder.wall_curvatures(radii, alive, i, j) if curved else None)
@@ -196,7 +234,7 @@ def run_render(job: RenderJob, progress: bool = False, ctx=None,
     try:
         # the encoder starts only when there is a frame for it (no ffmpeg for PNGs at all)
         with clock("encode"):
-            writer = open_writer(job.fmt, job.output, job.width, job.height, job.fps, job.crf)
+            writer = open_sink(job, todo)
         draw = None
         bar = Progress(f"rendering {os.path.basename(job.output)}", len(todo), enabled=progress)
         for frame in clock.timed("simulate", frame_states(job, todo)):

@@ -16,6 +16,9 @@ ALLOWED = {
     "foamcli.scene": {"foamcli.errors", "foamcli.limits", "foamcli.timeline", "foamcli.sim.formations"},
     "foamcli.render": {"foamcli.errors", "foamcli.resources"},
     "foamcli.encode": {"foamcli.errors", "foamcli.atomic"},
+    "foamcli.export": {"foamcli.__version__", "foamcli.pipeline", "foamcli.errors", "foamcli.atomic",
+                       "foamcli.resources", "foamcli.scene", "foamcli.timeline", "foamcli.progress",
+                       "foamcli.walls", "foamcli.render.camera", "foamcli.render.mesh"},
     "foamcli.timeline": set(),
     "foamcli.parallel": set(),
 }
