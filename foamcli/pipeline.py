@@ -60,6 +60,7 @@ class FrameState:
     pairs: tuple | None          # (i, j): the bubbles that share a wall (None: not asked for)
     extent: float                # scene_extent at the start: fixes near and far planes
     curvature: np.ndarray | None = None   # (m,) each wall's curvature, 1/m (None: flat)
+    smoke: tuple | None = None   # (density (n,) 1/m, colour (n, 3)) of the smoke; None: default
 
 
 def plan_render(scene_path, output: str, *, fmt: str | None = None, quality: str | None = None,
@@ -174,6 +175,7 @@ def _simulated_frames(scene: Scene, frames: list[int], fps: float, walls: bool =
     model = build_model(scene)
     solver = FoamSolver(model)
     extent = None
+    smoke = None if model.smoke_density is None else (model.smoke_density, model.smoke_colour)
     steps = nearest_records(step_times(model.params.steps, model.params.dt), frames, fps)
     k = 0
     for state in iter_states(model, solver):
@@ -189,7 +191,7 @@ def _simulated_frames(scene: Scene, frames: list[int], fps: float, walls: bool =
                 curvature = (solver.finder.wall_curvatures(radii, state.alive, i, j)
                              if solver.volumes is not None else None)
             yield FrameState(frames[k], frame_time(frames[k], fps), state.p, radii,
-                             model.smoky, state.alive, pairs, extent, curvature)
+                             model.smoky, state.alive, pairs, extent, curvature, smoke)
             k += 1
         if k == len(frames):
             return
@@ -201,15 +203,17 @@ def _trajectory_frames(tr, frames: list[int], fps: float, target, walls: bool = 
     curved = not np.array_equal(tr.sphere_radii, np.broadcast_to(tr.radii, tr.sphere_radii.shape))
     finder = ContactFinder(tr.radii, with_geometry=curved) if walls else None
     extent = scene_extent(tr.positions[0], tr.sphere_radii[0], target)
+    smoke = None if tr.smoke_density is None else (tr.smoke_density, tr.smoke_colour)
     for f, k in zip(frames, nearest_records(tr.t, frames, fps)):
         radii, alive = tr.sphere_radii[k], tr.alive[k]
         if not walls:
             yield FrameState(f, frame_time(f, fps), tr.positions[k], radii, tr.smoky, alive,
-                             None, extent)
+                             None, extent, smoke=smoke)
             continue
         i, j, _ = finder.springs(tr.positions[k], alive, radii)
         yield FrameState(f, frame_time(f, fps), tr.positions[k], radii, tr.smoky, alive, (i, j),
-                         extent, finder.wall_curvatures(radii, alive, i, j) if curved else None)
+                         extent, finder.wall_curvatures(radii, alive, i, j) if curved else None,
+                         smoke)
 
 
 # -- walls → drawing → encoding ----------------------------------------------------------------
@@ -318,6 +322,7 @@ class _Drawing:
 
     def __call__(self, frame: FrameState) -> np.ndarray:
         from .walls.frame import frame_walls
-        walls = frame_walls(frame.p, frame.radii, frame.smoky, *frame.pairs, frame.curvature)
+        walls = frame_walls(frame.p, frame.radii, frame.smoky, *frame.pairs, frame.curvature,
+                            smoke_medium=self.renderer.surfaces == "exact")
         return self.renderer.draw(frame.p, frame.radii, frame.smoky, frame.alive, walls,
-                                  self.camera, frame.t, frame.extent)
+                                  self.camera, frame.t, frame.extent, smoke=frame.smoke)

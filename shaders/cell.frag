@@ -6,6 +6,11 @@
 // plane (the cell stays convex); one bulging into it also cuts away what lies inside its
 // sphere: where the ray would cross that lens and come back into the cell (near the
 // rim of the face, seen edge on), the cell ends where the ray enters the lens.
+// SMOKE: a smoky cell holds a medium (v_info.z: its extinction, 1/m; v_info.w: its
+// colour, packed): the light of what lies behind it is dimmed by Beer-Lambert over the
+// ray's path through the cell, and light is scattered in along that path (single
+// scattering, Henyey-Greenstein) from the room and from the key light, itself dimmed by
+// the smoke between each point and the cell's surface towards the light.
 
 uniform mat4 u_viewproj;
 uniform vec3 u_eye;
@@ -41,11 +46,65 @@ vec4 surface(float th, int hit, bool facing, vec3 d, float coverage, out vec3 x)
 #ifdef ID_PASS
     return vec4(1.0);
 #else
-    vec4 c = shade(x, normalize(n_out), facing, on_wall, v_info.z > 0.5, u_eye, v_center,
+    // a smoky cell's film is a film like any other: the smoke is the medium inside it
+    vec4 c = shade(x, normalize(n_out), facing, on_wall, false, u_eye, v_center,
                    v_radius, u_light_dir);
     return c * (on_wall ? 1.0 : coverage);
 #endif
 }
+
+#ifdef SMOKE
+const float SMOKE_G = 0.35;           // Henyey-Greenstein asymmetry: smoke scatters forward
+const int SMOKE_SAMPLES = 6;          // points along the ray where the key light is traced
+const float KEY_LIGHT = 1.0;          // radiance of the key light (the room's is its blurred environment)
+
+vec3 unpack_colour(float code) {
+    float v = floor(code + 0.5);
+    return vec3(floor(v / 65536.0), mod(floor(v / 256.0), 256.0), mod(v, 256.0)) / 255.0;
+}
+
+// how far from x, towards l, the cell ends (its sphere or a wall's plane)
+float exit_distance(vec3 x, vec3 l) {
+    vec3 o = x - v_center;
+    float b = dot(o, l);
+    float far = -b + sqrt(max(b * b - dot(o, o) + v_radius * v_radius, 0.0));
+#ifdef WALLS
+    int first = int(v_info.x + 0.5), count = int(v_info.y + 0.5);
+    for (int t = first; t < first + count; ++t) {
+        vec4 w = wall_plane(t);
+        float along = dot(w.xyz, l);
+        if (along > 1e-6) far = min(far, (w.w - dot(w.xyz, x)) / along);
+    }
+#endif
+    return max(far, 0.0);
+}
+
+// the medium between ray parameters ta and tb: premultiplied in-scattered light, and
+// alpha = 1 - transmittance
+vec4 smoke_medium(float ta, float tb, vec3 d) {
+    float sigma = v_info.z;
+    vec3 albedo = unpack_colour(v_info.w);
+    float path = max(tb - ta, 0.0);
+    float transmit = exp(-sigma * path);
+    vec3 l = normalize(u_light_dir);
+    float mu = dot(d, l);              // the key light comes from l: scattered towards -d
+    float g2 = SMOKE_G * SMOKE_G;
+    float phase = (1.0 - g2) / (4.0 * 3.14159265 * pow(1.0 + g2 + 2.0 * SMOKE_G * mu, 1.5));
+    // the room: an isotropic glow, the environment seen blurred from all around
+    vec3 room = 0.5 * (environment(vec3(0.0, 1.0, 0.0), 7.0) + environment(-d, 7.0));
+    vec3 key = vec3(0.0);
+    float step_ = path / float(SMOKE_SAMPLES);
+    for (int k = 0; k < SMOKE_SAMPLES; ++k) {
+        float s0 = step_ * float(k), s1 = s0 + step_;
+        // the light scattered in over [s0, s1], seen through the smoke before s0
+        float weight = exp(-sigma * s0) - exp(-sigma * s1);
+        vec3 x = u_eye + (ta + 0.5 * (s0 + s1)) * d;
+        key += weight * exp(-sigma * exit_distance(x, l)) * vec3(KEY_LIGHT * 4.0 * 3.14159265 * phase);
+    }
+    vec3 scattered = albedo * (room * (1.0 - transmit) + key);
+    return vec4(scattered, 1.0 - transmit);
+}
+#endif
 
 void main() {
     vec3 d = normalize(v_world - u_eye);
@@ -114,7 +173,14 @@ void main() {
 #else
     // back surface first, the front one over it: with premultiplied alpha one fragment
     // gives exactly what two blended passes would
-    vec4 back = v_info.z > 0.5 ? vec4(0.0) : surface(t1, hit1, false, d, coverage, x_back);
+    vec4 back = surface(t1, hit1, false, d, coverage, x_back);
+#ifdef SMOKE
+    if (v_info.z > 0.0) {
+        // the smoke between the film's front and back, over the back
+        vec4 medium = smoke_medium(max(t0, 0.0), t1, d) * coverage;
+        back = medium + (1.0 - medium.a) * back;
+    }
+#endif
     vec4 c = front + (1.0 - front.a) * back;
     if (c.a <= 0.0) discard;
     f_color = c;

@@ -54,20 +54,24 @@ def run_export(ex: ExportJob, progress: bool = False) -> dict:
         cell_writer = None
     bar = Progress(f"exporting {os.path.basename(ex.output)}", len(job.frames), enabled=progress)
     times, positions, scales = [], [], []
-    smoky = None
+    smoky = smoke = None
     for k, frame in enumerate(frame_states(job, job.frames, walls=cell_writer is not None)):
         times.append(frame_time(frame.index, job.fps))
         positions.append(np.asarray(frame.p, np.float64))
         scales.append(np.where(frame.alive, frame.radii, 0.0))
-        smoky = frame.smoky
+        smoky, smoke = frame.smoky, frame.smoke
         if cell_writer is not None:
             cell_writer.write(frame)
         bar(k + 1)
     bar.close()
     camera = job.scene.data["camera"]
     eyes = np.array([orbit_eye(camera, t) for t in times])
+    look = {}
+    if smoke is not None and np.any(smoky):
+        first = int(np.flatnonzero(smoky)[0])        # glTF gets one smoke material
+        look["smoke"] = (smoke[0][first], smoke[1][first])
     data = build_glb(np.array(times), np.array(positions), np.array(scales), np.asarray(smoky, bool),
                      camera=camera, eyes=eyes, aspect=job.width / job.height,
-                     generator=f"foamsim {__version__}")
+                     generator=f"foamsim {__version__}", **look)
     write_glb(ex.output, data)
     return {"frames": len(times), "bubbles": len(smoky), "bytes": len(data)}

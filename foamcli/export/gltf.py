@@ -10,9 +10,11 @@ when the scene orbits it.
 Materials use Khronos's ratified extensions: a film is thin-walled transmission (no
 volume) with ior 1.33 (water) and iridescence over the film thickness the renderer uses
 (250-550 nm), thinnest at the top as a draining film is (a thickness ramp texture over
-the sphere's height); smoke adds a volume whose attenuation distance is set by the
-smoke's density. The layout of the binary chunk: the sphere's positions, normals and indices,
-then the frame times, then per bubble its translations and its scales (float32).
+the sphere's height); smoke adds a volume whose attenuation distance is the smoke's
+mean free path, 1 / its extinction (one smoke material: that of the first smoky
+bubble). The layout of the binary chunk: the sphere's positions, normals, texture
+coordinates and indices, the thickness ramp, then the frame times, then per bubble its
+translations and its scales (float32).
 """
 from __future__ import annotations
 
@@ -27,8 +29,6 @@ from ..atomic import atomic_path
 SPHERE_LEVEL = 3                    # 642 vertices, 1280 triangles: smooth at any size on screen
 FILM_IOR = 1.33                     # water
 FILM_THICKNESS_NM = (250.0, 550.0)  # shaders/common.glsl: the film's thickness drifts in this range
-SMOKE_ATTENUATION_M = 0.01          # mean free path in the smoke at density 1, m
-SMOKE_COLOUR = [0.92, 0.92, 0.95]   # the renderer's milky white
 
 FLOAT, UINT16, UINT32 = 5126, 5123, 5125
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -79,8 +79,8 @@ class _Binary:
         return data + b"\0" * ((-len(data)) % 4)
 
 
-def materials(smoke_density: float) -> list[dict]:
-    """[soap film, smoke-filled film]."""
+def materials(smoke_density: float, smoke_colour) -> list[dict]:
+    """[soap film, smoke-filled film]; the smoke's extinction in 1/m and albedo."""
     film = {"name": "soap film", "doubleSided": True,
             "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0],
                                      "metallicFactor": 0.0, "roughnessFactor": 0.0},
@@ -95,11 +95,13 @@ def materials(smoke_density: float) -> list[dict]:
     smoke = json.loads(json.dumps(film))
     smoke["name"] = "smoke-filled soap film"
     smoke["doubleSided"] = False           # a volume needs a closed, outward-facing surface
-    smoke["pbrMetallicRoughness"]["baseColorFactor"] = SMOKE_COLOUR + [1.0]
+    colour = [float(c) for c in smoke_colour]
+    smoke["pbrMetallicRoughness"]["baseColorFactor"] = colour + [1.0]
     smoke["extensions"]["KHR_materials_volume"] = {
         "thicknessFactor": 2.0,            # the unit sphere's diameter, in its own units
-        "attenuationDistance": SMOKE_ATTENUATION_M / max(smoke_density, 1e-6),
-        "attenuationColor": SMOKE_COLOUR}
+        # the mean free path, world units: 1 / extinction (Beer-Lambert, as drawn)
+        "attenuationDistance": 1.0 / max(float(smoke_density), 1e-6),
+        "attenuationColor": colour}
     return [film, smoke]
 
 
@@ -122,12 +124,13 @@ def look_rotation(eye, target, up) -> list[float]:
 
 def build_glb(times: np.ndarray, positions: np.ndarray, scales: np.ndarray, smoky: np.ndarray,
               camera: dict | None = None, eyes: np.ndarray | None = None, aspect: float = 16 / 9,
-              smoke_density: float = 1.0, generator: str = "foamsim") -> bytes:
+              smoke: tuple = (20.0, (0.92, 0.92, 0.94)), generator: str = "foamsim") -> bytes:
     """The .glb bytes of a show.
 
     times : (F,) s, increasing; positions : (F, n, 3) m; scales : (F, n) m (0: not yet
     there); smoky : (n,) bool; camera : the scene's camera block; eyes : (F, 3) the
-    camera's position at each time (an orbit), or None for the scene's position."""
+    camera's position at each time (an orbit), or None for the scene's position; smoke:
+    (extinction 1/m, albedo) of the smoky bubbles' material (the default smoke's by default)."""
     from ..render.mesh import icosphere
     frames, n = scales.shape
     unit, triangles = icosphere(SPHERE_LEVEL)
@@ -160,7 +163,7 @@ def build_glb(times: np.ndarray, positions: np.ndarray, scales: np.ndarray, smok
            "extensionsUsed": EXTENSIONS if smoky.any() else EXTENSIONS[:3],
            "scene": 0, "scenes": [{"name": "foamsim show", "nodes": list(range(n))}],
            "nodes": nodes, "meshes": meshes,
-           "materials": materials(smoke_density) if smoky.any() else materials(smoke_density)[:1]}
+           "materials": materials(*smoke)[:2 if smoky.any() else 1]}
     if not smoky.any():
         for node in nodes:
             node["mesh"] = 0

@@ -42,6 +42,21 @@ def shader_source(name: str, defines: dict[str, object], include_common: bool) -
     return head + read(name)
 
 
+SMOKE_DENSITY = 20.0                    # 1/m: a 10 cm smoky cell lets e^-2 = 14% through its middle
+SMOKE_COLOUR = (0.92, 0.92, 0.94)       # the smoke's albedo: a faintly cool white
+
+
+def smoke_arrays(smoky, smoke=None):
+    """(density (n,), colour (n, 3)) of every bubble: 0 for a clear one."""
+    smoky = np.asarray(smoky, bool)
+    if smoke is None:
+        density = np.full(len(smoky), SMOKE_DENSITY)
+        colour = np.tile(SMOKE_COLOUR, (len(smoky), 1))
+    else:
+        density, colour = (np.asarray(a, float) for a in smoke)
+    return np.where(smoky, density, 0.0), colour
+
+
 class Renderer:
     """Draws frames of one size and feature set; reuse it for every frame of a render."""
 
@@ -195,11 +210,14 @@ class Renderer:
             * self.height / 2
         return order, px
 
-    def draw(self, p, r, smoky, alive, walls, camera: dict, t: float, extent: float) -> np.ndarray:
+    def draw(self, p, r, smoky, alive, walls, camera: dict, t: float, extent: float,
+             smoke=None) -> np.ndarray:
         """One frame as (height, width, 3) uint8 sRGB.
 
         p (n, 3), r (n,), smoky, alive (n,) bool; walls = (offsets (n+1,), planes (w, 4),
-        infos (w, 2)) from ``frame_walls``; camera: the scene's camera block; t: time, s.
+        infos (w, 2)) from ``frame_walls``; camera: the scene's camera block; t: time, s;
+        smoke: (density (n,) 1/m, colour (n, 3) in [0, 1]) of the smoky bubbles' medium
+        (ray-cast path), or None for SMOKE_DENSITY and SMOKE_COLOUR.
         """
         ctx, mgl = self.ctx, self.mgl
         eye, vp = view_projection(camera, t, self.width / self.height, extent)
@@ -222,7 +240,8 @@ class Renderer:
         if self.surfaces == "exact":
             ctx.disable(mgl.CULL_FACE)
             self._set(prog, "u_pixel_angle", 2.0 / vp[1, 1] / self.height)
-            self._draw_cells(prog, order, p, r, smoky, walls[0], up=camera["up"])
+            self._draw_cells(prog, order, p, r, smoke_arrays(smoky, smoke), walls[0],
+                             up=camera["up"])
         else:
             self._draw_meshes(prog, order, px, p, r, smoky, walls[0])
         ctx.disable(mgl.CULL_FACE)
@@ -286,9 +305,10 @@ class Renderer:
             self._cells = (prog, vao, inst)
         return self._cells
 
-    def _draw_cells(self, prog, order, p, r, smoky, offsets, up=(0.0, 1.0, 0.0)):
+    def _draw_cells(self, prog, order, p, r, smoke, offsets, up=(0.0, 1.0, 0.0)):
         """All bubbles in one instanced draw, far to near; each fragment composites the back
-        and the front of its bubble's film."""
+        and the front of its bubble's film (and the smoke between them). smoke: (density
+        (n,), colour (n, 3)), density 0 for a clear bubble."""
         if not len(order):
             return
         self._set(prog, "u_up", tuple(float(c) for c in up))
@@ -299,7 +319,11 @@ class Renderer:
         data[:, 3] = r[idx]
         data[:, 4] = offsets[idx]
         data[:, 5] = offsets[idx + 1] - offsets[idx]
-        data[:, 6] = smoky[idx]
+        density, colour = smoke
+        data[:, 6] = density[idx]
+        # the colour in one float, 8 bits a channel (exact in float32's 24-bit mantissa)
+        rgb = np.clip(np.round(np.asarray(colour, float)[idx] * 255), 0, 255)
+        data[:, 7] = rgb[:, 0] * 65536 + rgb[:, 1] * 256 + rgb[:, 2]
         data[:, 8] = idx
         raw = data.tobytes()
         if inst.size < len(raw):
@@ -331,8 +355,8 @@ class Renderer:
         offsets = walls[0]
         if self.surfaces == "exact":
             self._set(prog, "u_pixel_angle", 2.0 / vp[1, 1] / self.height)
-            self._draw_cells(prog, np.flatnonzero(alive), p, r, np.zeros(len(r), bool), offsets,
-                             up=camera["up"])
+            self._draw_cells(prog, np.flatnonzero(alive), p, r,
+                             (np.zeros(len(r)), np.zeros((len(r), 3))), offsets, up=camera["up"])
         for b in (np.flatnonzero(alive) if self.surfaces == "mesh" else []):
             self._bubble_uniforms(prog, b, p, r, offsets)
             self._set(prog, "u_id", int(b))

@@ -26,6 +26,17 @@ MAX_STIFFNESS = 1.0e9            # N/m: spring and frame stiffness
 MAX_DAMPING = 1.0e6              # kg/s
 MAX_GRAVITY = 1.0e4              # m/s², each component (a thousand g)
 MAX_ORBIT = 1.0e5                # degrees per second
+MAX_SMOKE_DENSITY = 1.0e5        # 1/m: opaque within 10 µm
+
+
+def _smoke(doc):
+    return _obj(doc,
+                density=_num("extinction coefficient of the smoke, 1/m: light crossing L metres "
+                             "of it keeps exp(-density L) (Beer-Lambert)", 20.0, minimum=0.0,
+                             maximum=MAX_SMOKE_DENSITY),
+                colour=Field("vec3", "the smoke's albedo, linear RGB in [0, 1]: the share of "
+                             "each colour it scatters", [0.92, 0.92, 0.94], minimum=0.0,
+                             maximum=1.0))
 
 
 @dataclass(frozen=True)
@@ -111,7 +122,9 @@ SCENE = _obj(
         velocity=_vec("initial velocity, m/s", [0.0, 0.0, 0.0], bound=MAX_SPEED),
         mass=_num("kg; default: soap film plus the air it holds (foamcli.sim.model.default_mass)",
                   None, exclusive_minimum=0.0, maximum=MAX_MASS, nullable=True),
-        smoky=Field("boolean", "filled with smoke: drawn milky white", False),
+        smoky=Field("boolean", "filled with smoke (its look: smoke)", False),
+        smoke=_smoke("the smoke inside a smoky bubble: a medium the exact surfaces draw "
+                     "(the mesh path draws it milky white)"),
         spawn=_num("s: the bubble enters the scene at this time", 0.0, minimum=0.0,
                    maximum=MAX_TIME),
     )),
@@ -127,6 +140,7 @@ SCENE = _obj(
         interval=_num("s between consecutive bubbles; the smoky centre comes last", 0.4,
                       minimum=0.0, maximum=MAX_TIME),
         smoky=Field("boolean", "whether the centre is filled with smoke", True),
+        smoke=_smoke("the smoke inside the centre"),
         jitter=_num("random displacement of each start position, in outer radii", 0.0,
                     minimum=0.0, maximum=0.5),
         frame=_obj(

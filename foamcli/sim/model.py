@@ -76,6 +76,9 @@ class Model:
     anchor_centre: np.ndarray = field(default_factory=lambda: np.zeros(0, int))   # the centre bubble
     sphere_radii0: np.ndarray | None = None   # the sphere radii at t = 0 (None: the free radii)
     name: str = "untitled"
+    # the smoke of each bubble, drawn where smoky: extinction 1/m (0 for clear), albedo RGB
+    smoke_density: np.ndarray | None = None   # (n,)
+    smoke_colour: np.ndarray | None = None    # (n, 3)
 
     @property
     def n(self) -> int:
@@ -121,17 +124,20 @@ def build_model(scene) -> Model:
     sim = data["simulation"]
     params = params_from_scene(sim)
     pos, vel, rad, mass, smoky, spawn = [], [], [], [], [], []
+    smoke = []      # (density, colour) of every bubble's smoke (drawn only where smoky)
     sphere = []     # (index, sphere radii) of inflated foams
     anchors = []    # (index, point, k, release, origin, normal, centre index)
 
-    def add(p, r, v=(0.0, 0.0, 0.0), m=None, s=False, t=0.0):
+    def add(p, r, v=(0.0, 0.0, 0.0), m=None, s=False, t=0.0, look=None):
         pos.append(np.asarray(p, float)); vel.append(np.asarray(v, float)); rad.append(float(r))
         mass.append(float(default_mass(r)) if m is None else float(m))
         smoky.append(bool(s)); spawn.append(float(t))
+        smoke.append((look["density"], look["colour"]) if s and look else (0.0, [0.0, 0.0, 0.0]))
         return len(pos) - 1
 
     for b in data["bubbles"]:
-        add(b["position"], b["radius"], b["velocity"], b["mass"], b["smoky"], b["spawn"])
+        add(b["position"], b["radius"], b["velocity"], b["mass"], b["smoky"], b["spawn"],
+            b["smoke"])
 
     seed = sim["seed"]
     for fi, f in enumerate(data["formations"]):
@@ -151,7 +157,7 @@ def build_model(scene) -> Model:
             if k_frame > 0:
                 anchors.append((i, slot, k_frame, release, center, normals[j], centre_index))
         start = center + f["jitter"] * r_out * rng.uniform(-1.0, 1.0, 3)
-        add(start, r_in, s=f["smoky"], t=f["start"] + len(slots) * f["interval"])
+        add(start, r_in, s=f["smoky"], t=f["start"] + len(slots) * f["interval"], look=f["smoke"])
 
     for fi, f in enumerate(data["foam"]):
         fseed = f["seed"] if f["seed"] is not None else [seed, 2, fi]
@@ -168,6 +174,8 @@ def build_model(scene) -> Model:
         radii=np.array(rad), masses=np.array(mass), smoky=np.array(smoky, bool),
         spawn=np.array(spawn), p0=np.array(pos).reshape(n, 3), v0=np.array(vel).reshape(n, 3),
         params=params, name=data["name"],
+        smoke_density=np.array([d for d, _ in smoke], float),
+        smoke_colour=np.array([c for _, c in smoke], float).reshape(n, 3),
     )
     if sphere:
         model.sphere_radii0 = model.radii.copy()

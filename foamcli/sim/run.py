@@ -57,4 +57,6 @@ def _package(model: Model, records: list[State], complete: bool = True, message:
         alive=np.array([s.alive for s in records], dtype=bool).reshape(f, n),
         sphere_radii=np.array([model.radii if s.radii is None else s.radii
                                for s in records], dtype=np.float64).reshape(f, n),
+        smoke_density=None if model.smoke_density is None else model.smoke_density.copy(),
+        smoke_colour=None if model.smoke_colour is None else model.smoke_colour.copy(),
         complete=complete, message=message)

@@ -13,9 +13,12 @@ F records of N bubbles, every bubble of the scene in its fixed order:
     sphere_radii (F, N)    float64  each record's sphere radii, m: with volume: preserve they
                                     grow in a cluster until every cell holds 4/3 π radii³;
                                     equal to radii under free-radius
+    smoke_density (N,)     float64  the smoke of each smoky bubble: extinction, 1/m (0: clear)
+    smoke_colour (N, 3)    float64  its albedo, linear RGB in [0, 1]
     complete    ()         bool     False when a numerical fault stopped the run (message)
 
-A file without sphere_radii (from before volume preservation) reads as radii throughout.
+A file without sphere_radii (from before volume preservation) reads as radii throughout;
+one without smoke_density and smoke_colour draws its smoky bubbles with the default smoke.
 """
 from __future__ import annotations
 
@@ -44,6 +47,8 @@ class Trajectory:
     smoky: np.ndarray        # (N,) bool
     alive: np.ndarray        # (F, N) bool
     sphere_radii: np.ndarray | None = None   # (F, N) m; None: radii throughout
+    smoke_density: np.ndarray | None = None  # (N,) 1/m; None: the default smoke
+    smoke_colour: np.ndarray | None = None   # (N, 3)
     complete: bool = True    # False when the run stopped early (see message)
     message: str = ""
 
@@ -66,6 +71,9 @@ class Trajectory:
                     radii=self.radii.astype(np.float64), masses=self.masses.astype(np.float64),
                     smoky=self.smoky.astype(bool), alive=self.alive.astype(bool),
                     sphere_radii=self.sphere_radii.astype(np.float64),
+                    **({} if self.smoke_density is None else
+                       {"smoke_density": self.smoke_density.astype(np.float64),
+                        "smoke_colour": self.smoke_colour.astype(np.float64)}),
                     complete=np.array(self.complete), message=np.array(self.message))
                 fh.flush()
                 os.fsync(fh.fileno())
@@ -97,7 +105,13 @@ class Trajectory:
         if sphere is not None and (sphere.shape != (f, n) or sphere.dtype.kind != "f"):
             raise SceneError(f"expected a ({f}, {n}) float array, got {sphere.shape} {sphere.dtype}",
                              path, key="sphere_radii")
+        density, colour = arrays.get("smoke_density"), arrays.get("smoke_colour")
+        if (density is None) != (colour is None) or (density is not None and (
+                density.shape != (n,) or colour.shape != (n, 3) or density.dtype.kind != "f"
+                or colour.dtype.kind != "f")):
+            raise SceneError(f"expected smoke_density ({n},) and smoke_colour ({n}, 3) float "
+                             "arrays together", path, key="smoke_density")
         return cls(arrays["t"], arrays["step"], arrays["positions"], arrays["velocities"],
                    arrays["radii"], arrays["masses"], arrays["smoky"], arrays["alive"], sphere,
-                   bool(arrays.get("complete", np.array(True))),
+                   density, colour, bool(arrays.get("complete", np.array(True))),
                    str(arrays.get("message", np.array(""))))

@@ -1,0 +1,63 @@
+"""Thin-film interference (render/film.py) against known answers and an independent
+reference: the characteristic (transfer) matrix of a single layer, Born & Wolf §1.6."""
+import numpy as np
+import pytest
+
+from foamcli.render.film import (FILM_N, WAVELENGTHS_NM, cie_1931, film_reflectance,
+                                 reflectance_table)
+
+
+def transfer_matrix_reflectance(d_nm, cos_i, lam_nm, n=FILM_N):
+    """|r|² of air | film | air from the layer's characteristic matrix, per polarisation."""
+    sin_i = np.sqrt(1 - cos_i ** 2)
+    cos_t = np.sqrt(1 - (sin_i / n) ** 2 + 0j)
+    beta = 2 * np.pi * n * d_nm * cos_t / lam_nm
+    out = []
+    for eta0, eta1 in ((cos_i, n * cos_t), (1 / cos_i, n / cos_t)):     # s, p admittances
+        m = np.array([[np.cos(beta), 1j * np.sin(beta) / eta1], [1j * eta1 * np.sin(beta), np.cos(beta)]])
+        b, c = m @ np.array([1.0, eta0])
+        r = (eta0 * b - c) / (eta0 * b + c)
+        out.append(abs(r) ** 2)
+    return np.mean(out)
+
+
+@pytest.mark.parametrize("d, cos_i, lam", [(0, 1, 500), (12, 1, 450), (95, 0.9, 550), (300, 1, 620),
+                                           (480, 0.5, 400), (1200, 0.2, 700), (700, 0.05, 510)])
+def test_airy_formula_equals_the_transfer_matrix(d, cos_i, lam):
+    assert film_reflectance(d, cos_i, lam) == pytest.approx(transfer_matrix_reflectance(d, cos_i, lam),
+                                                            rel=1e-9, abs=1e-12)
+
+
+def test_known_answers():
+    r0 = ((FILM_N - 1) / (FILM_N + 1)) ** 2
+    # a film much thicker than a wavelength reflects on average 2 R0 / (1 + R0) (incoherent sum)
+    period = 550 / (2 * FILM_N)                     # cos δ repeats every λ / 2n of thickness
+    d = 20000 + np.arange(20000) * (20 * period / 20000)
+    assert film_reflectance(d, 1.0, 550).mean() == pytest.approx(2 * r0 / (1 + r0), rel=1e-3)
+    # a quarter-wave film is the brightest at that wavelength: 4 R0 / (1 + R0)²
+    quarter = 550 / (4 * FILM_N)
+    assert film_reflectance(quarter, 1.0, 550) == pytest.approx(4 * r0 / (1 + r0) ** 2, rel=1e-9)
+    assert film_reflectance(0.0, 1.0, 550) == 0.0                 # no film, no reflection
+    assert film_reflectance(300, 1e-9, 550) == pytest.approx(1.0, abs=1e-5)   # grazing: a mirror
+
+
+def test_cie_observer_fit_peaks_where_the_tables_do():
+    cmf = cie_1931(np.arange(360.0, 831.0, 1.0))
+    peaks = 360 + cmf.argmax(axis=0)
+    assert abs(peaks[0] - 599) <= 3 and abs(peaks[1] - 555) <= 3 and abs(peaks[2] - 446) <= 4
+    assert cmf[:, 1].max() == pytest.approx(1.0, abs=0.01)
+
+
+def test_the_table_is_white_for_a_mirror_and_black_for_a_black_film():
+    t = reflectance_table()
+    assert np.allclose(t[0, 1:], 1.0, atol=1e-3)                 # grazing: every thickness mirrors
+    assert t[-1, 0].max() == 0.0
+    luminance = t[-1] @ [0.2126, 0.7152, 0.0722]               # at normal incidence
+    thick = luminance[300:].mean()                              # ~2 R0 / (1 + R0) = 0.039
+    assert luminance[:int(30 / 1500 * 511) + 1].max() < 0.5 * thick   # under ~30 nm: dark
+    assert luminance[:int(10 / 1500 * 511) + 1].max() < 0.1 * thick   # ~10 nm: black
+    # interference colours: between 200 and 700 nm the hue changes (not a grey tint)
+    mid = t[-1, int(200 / 1500 * 511):int(700 / 1500 * 511)]
+    chroma = mid.max(axis=1) - mid.min(axis=1)
+    assert chroma.max() > 0.5 * mid.max()
+    assert np.all(t >= 0) and t.shape == (32, 512, 3)
