@@ -60,4 +60,48 @@ def test_the_table_is_white_for_a_mirror_and_black_for_a_black_film():
     mid = t[-1, int(200 / 1500 * 511):int(700 / 1500 * 511)]
     chroma = mid.max(axis=1) - mid.min(axis=1)
     assert chroma.max() > 0.5 * mid.max()
-    assert np.all(t >= 0) and t.shape == (32, 512, 3)
+    assert np.all(np.isfinite(t)) and np.all(t >= 0) and t.shape == (32, 512, 3)
+
+
+# -- drawn: the films take their colour from the table --------------------------------------
+
+def _bubble_frame(gl, film, t=0.0, alive=True):
+    from foamcli.render.draw import Renderer
+    p, radii = np.zeros((1, 3)), np.array([0.05])
+    cam = {"position": [0.0, 0.02, 0.3], "target": [0, 0, 0], "up": [0, 1, 0], "fov": 30, "orbit": 0}
+    none = (np.zeros(2, int), np.zeros((0, 4), np.float32), np.zeros((0, 2), np.float32))
+    r = Renderer(gl, 96, 96, samples=1, film=film)
+    return r.draw(p, radii, np.zeros(1, bool), np.full(1, alive), none, cam, t, 0.2).astype(float)
+
+
+FILM = {"interference": True, "thickness": 600.0, "drainage": 30.0}
+
+
+def test_interference_colours_films_where_a_colourless_fresnel_does_not(gl):
+    plain = _bubble_frame(gl, None)
+    coloured = _bubble_frame(gl, FILM)
+    empty = _bubble_frame(gl, {**FILM, "thickness": 0.0})    # a black film: nothing reflected
+    rim = np.abs(plain - empty).sum(axis=2) > 6               # where the plain film shows
+    assert rim.mean() > 0.05
+    # a colourless film reflects the room in its own colours (a grey factor); interference
+    # shifts them: the chromaticity of the reflection moves
+    def chromaticity(img):
+        return img / np.maximum(img.sum(axis=2, keepdims=True), 1.0)
+    shift = np.abs(chromaticity(coloured) - chromaticity(plain)).sum(axis=2)[rim]
+    assert shift.mean() > 0.05, shift.mean()
+    # a black film (0 nm) reflects nothing: the bubble all but vanishes (its highlight
+    # and the 2% the renderer keeps so that a film never disappears aside)
+    nothing = _bubble_frame(gl, FILM, alive=False)
+    assert np.abs(empty - nothing)[rim].mean() < 3
+    assert np.abs(coloured - nothing)[rim].mean() > 8
+
+
+def test_a_draining_film_changes_colour_with_time(gl):
+    early, late = _bubble_frame(gl, FILM, 0.0), _bubble_frame(gl, FILM, 120.0)
+    assert np.abs(early - late).mean() > 1.0
+
+
+def test_interference_off_compiles_no_film_code(gl, tmp_path):
+    from foamcli.render.draw import Renderer
+    assert "FILM" not in Renderer(gl, 16, 16, samples=1).features
+    assert "FILM" in Renderer(gl, 16, 16, samples=1, film=FILM).features

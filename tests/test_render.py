@@ -263,10 +263,11 @@ def test_png_render_never_starts_ffmpeg(tmp_path):
     assert not os.path.exists(tmp_path / "x.mp4")
 
 
-FEATURE_SETS = [(surfaces, smoke, env, walls, buffer, wire)
+FEATURE_SETS = [(surfaces, smoke, env, walls, buffer, wire, film)
                 for surfaces in ("exact", "mesh") for smoke in (False, True) for env in (False, True)
                 for walls in (False, True) for buffer in ((False, True) if walls else (False,))
-                for wire in (False, True)]
+                for wire in (False, True) for film in (False, True)]
+FILM = {"interference": True, "thickness": 600.0, "drainage": 30.0}
 
 
 def test_every_feature_set_sets_exactly_the_uniforms_its_shaders_use(gl):
@@ -280,11 +281,13 @@ def test_every_feature_set_sets_exactly_the_uniforms_its_shaders_use(gl):
     shared = frame_walls(p, radii, smoky, *ContactFinder(radii).find(p, alive))
     none = (np.zeros(4, int), np.zeros((0, 4), np.float32), np.zeros((0, 2), np.float32))
     env = resolve_environment("default")
-    for surfaces, smoke, with_env, walls, buffer, wire in FEATURE_SETS:
+    for surfaces, smoke, with_env, walls, buffer, wire, film in FEATURE_SETS:
         if buffer:
             need_wall_buffers(gl, True)
         r = Renderer(gl, 24, 16, samples=1, smoke=smoke, environment=env if with_env else None,
-                     walls=walls, wall_buffer=buffer, surfaces=surfaces, wireframe=wire)
+                     walls=walls, wall_buffer=buffer, surfaces=surfaces, wireframe=wire,
+                     film=FILM if film else None)
+        assert ("FILM" in r.features) == (film and not wire)
         w = shared if walls else none
         image = r.draw(p, radii, smoky, alive, w, cam, 0.0, 0.2)
         _, ids = r.id_buffer(p, radii, alive, w, cam, 0.0, 0.2)

@@ -134,13 +134,16 @@ def _peak_bytes() -> int:
 
 
 def time_drawing(ctx, scene, model, state, solver) -> dict:
-    """Frames/s of drawing the state alone and of a step + drawing, 1280x720, smoke on."""
+    """Frames/s of drawing the state alone and of a step + drawing, 1280x720, smoke and the
+    scene's film on."""
     from ..pipeline import scene_extent
     from ..render.draw import Renderer
     from ..render.environment import resolve_environment
     from ..walls.frame import frame_walls
+    film = scene.data["render"]["film"]
     renderer = Renderer(ctx, 1280, 720, samples=4, smoke=True, environment=resolve_environment("default"),
-                        curved=solver.volumes is not None)
+                        curved=solver.volumes is not None,
+                        film=film if film["interference"] else None)
     smoky = np.zeros(model.n, bool)
     smoky[::10] = True
     cam = scene.data["camera"]
@@ -153,7 +156,7 @@ def time_drawing(ctx, scene, model, state, solver) -> dict:
         i, j, _ = solver.finder.springs(s.p, s.alive, radii)
         curvature = (solver.finder.wall_curvatures(radii, s.alive, i, j)
                      if solver.volumes is not None else None)
-        walls = frame_walls(s.p, radii, smoky, i, j, curvature)
+        walls = frame_walls(s.p, radii, smoky, i, j, curvature, smoke_medium=True)
         renderer.draw(s.p, radii, smoky, s.alive, walls, cam, 0.0, extent)
 
     def both():

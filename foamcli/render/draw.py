@@ -63,7 +63,7 @@ class Renderer:
     def __init__(self, ctx, width: int, height: int, *, samples: int = 4,
                  environment: str | tuple | None = None, smoke: bool = False, walls: bool = True,
                  wireframe: bool = False, surfaces: str = "exact", wall_buffer: bool | None = None,
-                 curved: bool = False):
+                 curved: bool = False, film: dict | None = None):
         import moderngl
         self.mgl = moderngl
         self.ctx, self.width, self.height = ctx, width, height
@@ -81,8 +81,11 @@ class Renderer:
         wall_buffer = walls and wall_buffer
         # curved walls (volume: preserve) on the ray-cast path only: the mesh stays flat
         curved = curved and walls and self.surfaces == "exact"
+        # film: {thickness nm, drainage s} colours films by interference (render/film.py)
+        self.film = None if wireframe else film
         self.features = {k: 1 for k, on in (("WALLS", walls), ("WALL_BUFFER", wall_buffer),
                                               ("CURVED", curved), ("SMOKE", smoke),
+                                              ("FILM", self.film is not None),
                                               ("ENVIRONMENT", environment is not None),
                                               ("WIREFRAME", wireframe)) if on}
         self._programs: dict = {}
@@ -97,6 +100,15 @@ class Renderer:
                                                 internal_format=GL_SRGB8)
             self.env_texture.build_mipmaps()
             self.env_texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        self.film_texture = None
+        if self.film is not None:
+            from .film import reflectance_table
+            table = reflectance_table()                     # (angles, thicknesses, 3)
+            self.film_texture = ctx.texture((table.shape[1], table.shape[0]), 3,
+                                            np.ascontiguousarray(table, np.float32).tobytes(),
+                                            dtype="f4")
+            self.film_texture.repeat_x = self.film_texture.repeat_y = False
+            self.film_texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
         self.bubble = (self.program("bubble.vert", "bubble.frag", self.features)
                        if self.surfaces == "mesh" else self.program("cell.vert", "cell.frag", self.features))
         self._cells = None
@@ -115,6 +127,7 @@ class Renderer:
             self.msaa = self.resolved
         self.out = ctx.framebuffer([ctx.renderbuffer((width, height), 4)])
         self._id = None
+        self._time = 0.0                         # the frame being drawn, s (the film drains)
 
     # -- GL resources -----------------------------------------------------------------
     def program(self, vert: str, frag: str, defines: dict):
@@ -194,6 +207,12 @@ class Renderer:
             self._set(prog, "u_eye", tuple(eye))
         if shading:
             self._set(prog, "u_light_dir", LIGHT_DIR)
+        if shading and self.film_texture is not None:
+            self.film_texture.use(4)
+            self._set(prog, "u_film", 4)
+            self._set(prog, "u_film_thickness", float(self.film["thickness"]))
+            self._set(prog, "u_film_drainage", float(self.film["drainage"]))
+            self._set(prog, "u_time", float(self._time))
         if "WALLS" in self.features:
             offsets, planes, infos = walls
             self._bind_walls(prog, planes, infos, id_pass)
@@ -221,6 +240,7 @@ class Renderer:
         """
         ctx, mgl = self.ctx, self.mgl
         eye, vp = view_projection(camera, t, self.width / self.height, extent)
+        self._time = t
         self.msaa.use()
         ctx.viewport = (0, 0, self.width, self.height)
         ctx.disable(mgl.DEPTH_TEST)

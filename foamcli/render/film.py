@@ -64,7 +64,8 @@ def film_reflectance(thickness_nm, cos_i, lam_nm, n: float = FILM_N) -> np.ndarr
     for r in (rs, rp):
         r2 = r * r
         total = total + 2.0 * r2 * (1.0 - cos_delta) / (1.0 + r2 * r2 - 2.0 * r2 * cos_delta)
-    return total / 2.0
+    # no film at grazing incidence is 0/0: a film that is not there reflects nothing
+    return np.nan_to_num(total / 2.0, nan=0.0)
 
 
 @lru_cache(maxsize=None)

@@ -190,6 +190,16 @@ SCENE = _obj(
                       minimum=1, maximum=16),
         crf=Field("integer", "H.264 quality for .mp4 (0 best .. 51 worst)", 20,
                   minimum=0, maximum=51),
+        film=_obj(
+            "the soap film's colour: thin-film interference from its thickness, which drains "
+            "with height and time (README, 'The film')",
+            interference=Field("boolean", "colour films by interference (false: a colourless "
+                               "Fresnel reflection, and no interference code is compiled)", True),
+            thickness=_num("nm: a film's thickness at the bottom of a bubble at t = 0", 600.0,
+                           minimum=0.0, maximum=5000.0),
+            drainage=_num("s: the drainage time: the film thins as 1 / sqrt(1 + t / drainage)",
+                          30.0, exclusive_minimum=0.0, maximum=MAX_TIME),
+        ),
     ),
 )
 
