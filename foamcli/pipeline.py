@@ -319,7 +319,8 @@ class _Drawing:
                                  smoke=bool(first.smoky.any()), walls=len(first.radii) > 1,
                                  wireframe=ren["wireframe"], surfaces=ren["surfaces"],
                                  curved=first.curvature is not None,
-                                 film=ren["film"] if ren["film"]["interference"] else None)
+                                 film=ren["film"] if ren["film"]["interference"] else None,
+                                 liquid_fraction=ren["liquid_fraction"])
 
     def __call__(self, frame: FrameState) -> np.ndarray:
         from .walls.frame import frame_walls

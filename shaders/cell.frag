@@ -16,6 +16,9 @@ uniform mat4 u_viewproj;
 uniform vec3 u_eye;
 uniform vec3 u_light_dir;
 uniform float u_pixel_angle;      // world size of a pixel at unit distance
+#ifdef PLATEAU
+uniform float u_border;           // Plateau border radius / bubble radius (render.liquid_fraction)
+#endif
 
 in vec3 v_world;
 flat in vec3 v_center;
@@ -23,6 +26,47 @@ flat in float v_radius;
 flat in vec4 v_info;
 flat in float v_id;
 out vec4 f_color;
+
+#ifdef PLATEAU
+// How far the point x of the cell's surface lies from the nearest edge of its face: where
+// walls meet each other or the bubble's free surface, which is where the liquid collects
+// in a Plateau border. hit: the wall x lies on, or < 0 on the free surface.
+float edge_distance(vec3 x, int hit) {
+    float e = 1e30;
+#ifdef WALLS
+    int first = int(v_info.x + 0.5), count = int(v_info.y + 0.5);
+    for (int t = first; t < first + count; ++t) {
+        if (t == hit) continue;
+        vec4 w = wall_plane(t);
+        e = min(e, w.w - dot(w.xyz, x));              // to the line where wall t cuts in
+    }
+    if (hit >= 0) {
+        // to the rim of this wall's disk, where it meets the sphere (in its plane)
+        vec4 w = wall_plane(hit);
+        float h = w.w - dot(w.xyz, v_center);
+        float rho = sqrt(max(v_radius * v_radius - h * h, 1e-12));
+        vec3 o = x - v_center;
+        e = min(e, (v_radius * v_radius - dot(o, o)) / (2.0 * rho));
+    }
+#endif
+    return max(e, 0.0);
+}
+
+// A Plateau border over the film at x: a liquid channel of radius u_border * radius whose
+// concave faces show a dark core (light through it is bent away from the eye) and bright
+// rims (the room reflected off their curved flanks); premultiplied, to go over the film.
+vec4 plateau_border(vec3 x, int hit, vec3 d) {
+    float width = u_border * v_radius;
+    float b = edge_distance(x, hit) / max(width, 1e-9);        // 0 on the edge, 1 at its side
+    if (b >= 1.0) return vec4(0.0);
+    float core = exp(-b * b / 0.09);
+    float rim = exp(-(b - 0.6) * (b - 0.6) / 0.03);
+    vec3 room = environment(reflect(d, normalize(x - v_center)), 1.0);
+    vec3 colour = 0.9 * rim * room + 0.02 * core * room;
+    float alpha = clamp(0.7 * core + 0.45 * rim, 0.0, 0.95);
+    return vec4(colour, alpha);
+}
+#endif
 
 vec4 surface(float th, int hit, bool facing, vec3 d, float coverage, out vec3 x) {
     // premultiplied colour of the cell's surface at ray parameter th (hit: wall entry or < 0)
@@ -49,6 +93,10 @@ vec4 surface(float th, int hit, bool facing, vec3 d, float coverage, out vec3 x)
     // a smoky cell's film is a film like any other: the smoke is the medium inside it
     vec4 c = shade(x, normalize(n_out), facing, on_wall, false, u_eye, v_center,
                    v_radius, u_light_dir);
+#ifdef PLATEAU
+    vec4 border = plateau_border(x, hit, d);
+    c = border + (1.0 - border.a) * c;
+#endif
     return c * (on_wall ? 1.0 : coverage);
 #endif
 }

@@ -63,7 +63,7 @@ class Renderer:
     def __init__(self, ctx, width: int, height: int, *, samples: int = 4,
                  environment: str | tuple | None = None, smoke: bool = False, walls: bool = True,
                  wireframe: bool = False, surfaces: str = "exact", wall_buffer: bool | None = None,
-                 curved: bool = False, film: dict | None = None):
+                 curved: bool = False, film: dict | None = None, liquid_fraction: float = 0.0):
         import moderngl
         self.mgl = moderngl
         self.ctx, self.width, self.height = ctx, width, height
@@ -86,6 +86,8 @@ class Renderer:
         self.features = {k: 1 for k, on in (("WALLS", walls), ("WALL_BUFFER", wall_buffer),
                                               ("CURVED", curved), ("SMOKE", smoke),
                                               ("FILM", self.film is not None),
+                                              ("PLATEAU", liquid_fraction > 0 and walls
+                                               and self.surfaces == "exact" and not wireframe),
                                               ("ENVIRONMENT", environment is not None),
                                               ("WIREFRAME", wireframe)) if on}
         self._programs: dict = {}
@@ -100,6 +102,9 @@ class Renderer:
                                                 internal_format=GL_SRGB8)
             self.env_texture.build_mipmaps()
             self.env_texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        # a dry foam's Plateau borders: liquid fraction ≈ 0.33 (r / ℓ)² (Weaire & Hutzler,
+        # The Physics of Foams, §3), r the border's radius, ℓ an edge's length ~ a radius
+        self.border = math.sqrt(liquid_fraction / 0.33)
         self.film_texture = None
         if self.film is not None:
             from .film import reflectance_table
@@ -207,6 +212,8 @@ class Renderer:
             self._set(prog, "u_eye", tuple(eye))
         if shading:
             self._set(prog, "u_light_dir", LIGHT_DIR)
+        if shading and "PLATEAU" in self.features:
+            self._set(prog, "u_border", float(self.border))
         if shading and self.film_texture is not None:
             self.film_texture.use(4)
             self._set(prog, "u_film", 4)

@@ -190,6 +190,9 @@ SCENE = _obj(
                       minimum=1, maximum=16),
         crf=Field("integer", "H.264 quality for .mp4 (0 best .. 51 worst)", 20,
                   minimum=0, maximum=51),
+        liquid_fraction=_num("the share of the foam's volume that is liquid: it sets the "
+                             "width of the Plateau borders where films meet (0: none, and "
+                             "no border code is compiled)", 0.001, minimum=0.0, maximum=0.3),
         film=_obj(
             "the soap film's colour: thin-film interference from its thickness, which drains "
             "with height and time (README, 'The film')",
