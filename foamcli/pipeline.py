@@ -61,6 +61,7 @@ class FrameState:
     extent: float                # scene_extent at the start: fixes near and far planes
     curvature: np.ndarray | None = None   # (m,) each wall's curvature, 1/m (None: flat)
     smoke: tuple | None = None   # (density (n,) 1/m, colour (n, 3)) of the smoke; None: default
+    films: np.ndarray | None = None   # (n,) film thickness, nm (NaN or None: the default)
 
 
 def plan_render(scene_path, output: str, *, fmt: str | None = None, quality: str | None = None,
@@ -176,6 +177,7 @@ def _simulated_frames(scene: Scene, frames: list[int], fps: float, walls: bool =
     solver = FoamSolver(model)
     extent = None
     smoke = None if model.smoke_density is None else (model.smoke_density, model.smoke_colour)
+    films = model.film_thickness
     steps = nearest_records(step_times(model.params.steps, model.params.dt), frames, fps)
     k = 0
     for state in iter_states(model, solver):
@@ -191,7 +193,7 @@ def _simulated_frames(scene: Scene, frames: list[int], fps: float, walls: bool =
                 curvature = (solver.finder.wall_curvatures(radii, state.alive, i, j)
                              if solver.volumes is not None else None)
             yield FrameState(frames[k], frame_time(frames[k], fps), state.p, radii,
-                             model.smoky, state.alive, pairs, extent, curvature, smoke)
+                             model.smoky, state.alive, pairs, extent, curvature, smoke, films)
             k += 1
         if k == len(frames):
             return
@@ -204,16 +206,17 @@ def _trajectory_frames(tr, frames: list[int], fps: float, target, walls: bool = 
     finder = ContactFinder(tr.radii, with_geometry=curved) if walls else None
     extent = scene_extent(tr.positions[0], tr.sphere_radii[0], target)
     smoke = None if tr.smoke_density is None else (tr.smoke_density, tr.smoke_colour)
+    films = tr.film_thickness
     for f, k in zip(frames, nearest_records(tr.t, frames, fps)):
         radii, alive = tr.sphere_radii[k], tr.alive[k]
         if not walls:
             yield FrameState(f, frame_time(f, fps), tr.positions[k], radii, tr.smoky, alive,
-                             None, extent, smoke=smoke)
+                             None, extent, smoke=smoke, films=films)
             continue
         i, j, _ = finder.springs(tr.positions[k], alive, radii)
         yield FrameState(f, frame_time(f, fps), tr.positions[k], radii, tr.smoky, alive, (i, j),
                          extent, finder.wall_curvatures(radii, alive, i, j) if curved else None,
-                         smoke)
+                         smoke, films)
 
 
 # -- walls → drawing → encoding ----------------------------------------------------------------
@@ -327,4 +330,5 @@ class _Drawing:
         walls = frame_walls(frame.p, frame.radii, frame.smoky, *frame.pairs, frame.curvature,
                             smoke_medium=self.renderer.surfaces == "exact")
         return self.renderer.draw(frame.p, frame.radii, frame.smoky, frame.alive, walls,
-                                  self.camera, frame.t, frame.extent, smoke=frame.smoke)
+                                  self.camera, frame.t, frame.extent, smoke=frame.smoke,
+                                  film_thickness=frame.films)

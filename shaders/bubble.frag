@@ -8,6 +8,11 @@ uniform float u_radius;
 uniform int u_id;
 uniform bool u_smoky;
 uniform vec3 u_light_dir;
+#ifdef FILM
+uniform float u_film_thickness;   // this bubble's film, nm at its bottom at t = 0
+#else
+const float u_film_thickness = 0.0;
+#endif
 
 in vec3 v_world;
 in vec3 v_normal;
@@ -44,6 +49,6 @@ void main() {
     return;
 #else
     f_color = shade(v_world, normalize(v_normal), front, on_wall, u_smoky, u_eye, u_center,
-                    u_radius, u_light_dir);
+                    u_radius, u_light_dir, u_film_thickness);
 #endif
 }

@@ -25,6 +25,7 @@ flat in vec3 v_center;
 flat in float v_radius;
 flat in vec4 v_info;
 flat in float v_id;
+flat in float v_film;
 out vec4 f_color;
 
 #ifdef PLATEAU
@@ -92,7 +93,7 @@ vec4 surface(float th, int hit, bool facing, vec3 d, float coverage, out vec3 x)
 #else
     // a smoky cell's film is a film like any other: the smoke is the medium inside it
     vec4 c = shade(x, normalize(n_out), facing, on_wall, false, u_eye, v_center,
-                   v_radius, u_light_dir);
+                   v_radius, u_light_dir, v_film);
 #ifdef PLATEAU
     vec4 border = plateau_border(x, hit, d);
     c = border + (1.0 - border.a) * c;

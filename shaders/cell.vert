@@ -11,12 +11,14 @@ in vec3 in_center;            // per instance
 in float in_radius;
 in vec4 in_info;              // wall first, wall count, smoky, unused
 in float in_id;
+in float in_film;             // film thickness, nm at the bottom at t = 0 (FILM)
 
 out vec3 v_world;
 flat out vec3 v_center;
 flat out float v_radius;
 flat out vec4 v_info;
 flat out float v_id;
+flat out float v_film;
 
 void main() {
     vec3 to_centre = in_center - u_eye;
@@ -36,5 +38,6 @@ void main() {
     v_radius = in_radius;
     v_info = in_info;
     v_id = in_id;
+    v_film = in_film;
     gl_Position = u_viewproj * vec4(v_world, 1.0);
 }

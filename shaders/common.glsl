@@ -20,7 +20,6 @@ const float F0 = 0.04;            // normal-incidence reflectance of a soap film
 // Thin-film interference (render/film.py): the reflectance of a soap film, linear RGB,
 // tabulated over (thickness / FILM_MAX_NM, cos θ) and sampled between texel centres.
 uniform sampler2D u_film;
-uniform float u_film_thickness;   // nm at a bubble's bottom at t = 0
 uniform float u_film_drainage;    // s
 uniform float u_time;             // s
 const float FILM_MAX_NM = 1500.0;
@@ -30,26 +29,27 @@ const float FILM_TOP = 0.1;       // keeps the top from starting black (depth of
 // similarity profile of a vertical film draining between rigid surfaces (Mysels, Shinoda
 // & Frankel, "Soap films", 1959), offset at the top by FILM_TOP and at t = 0 by the
 // drainage time; and it swirls a little (8%, 4%) as real films do.
-float film_thickness(vec3 x, vec3 center, float radius) {
+float film_thickness(vec3 x, vec3 center, float radius, float thickness0) {
     vec3 q = (x - center) / radius;
     float depth = 0.5 * (1.0 - q.y);                    // 0 at the top, 1 at the bottom
     float swirl = 1.0 + 0.08 * sin(2.5 * q.y + 1.5 * sin(2.0 * q.x + 1.0 + 0.3 * u_time))
                       + 0.04 * sin(4.0 * dot(q, vec3(0.3, 0.5, 0.8)));
-    return u_film_thickness * sqrt((depth + FILM_TOP) / (1.0 + FILM_TOP))
+    return thickness0 * sqrt((depth + FILM_TOP) / (1.0 + FILM_TOP))
            / sqrt(1.0 + u_time / u_film_drainage) * swirl;
 }
 
-vec3 film_reflectance(vec3 x, float cos_i, vec3 center, float radius) {
+vec3 film_reflectance(vec3 x, float cos_i, vec3 center, float radius, float thickness0) {
     vec2 size = vec2(textureSize(u_film, 0));
-    vec2 uv = vec2(film_thickness(x, center, radius) / FILM_MAX_NM, cos_i);
+    vec2 uv = vec2(film_thickness(x, center, radius, thickness0) / FILM_MAX_NM, cos_i);
     return texture(u_film, (clamp(uv, 0.0, 1.0) * (size - 1.0) + 0.5) / size).rgb;
 }
 #endif
 
 // Premultiplied colour of a point x of a bubble's surface with outward normal n_out.
-// front: the surface faces the eye. on_wall: x lies on a shared wall.
+// front: the surface faces the eye. on_wall: x lies on a shared wall. film0: the
+// bubble's film thickness at its bottom at t = 0, nm (FILM).
 vec4 shade(vec3 x, vec3 n_out, bool front, bool on_wall, bool smoky, vec3 eye,
-           vec3 center, float radius, vec3 light_dir) {
+           vec3 center, float radius, vec3 light_dir, float film0) {
     vec3 v = normalize(eye - x);
     vec3 n = front ? n_out : -n_out;                  // the side facing the viewer
     float cos_i = clamp(dot(n, v), 0.0, 1.0);
@@ -71,7 +71,7 @@ vec4 shade(vec3 x, vec3 n_out, bool front, bool on_wall, bool smoky, vec3 eye,
     float spec = pow(max(dot(n, h), 0.0), 1500.0) * 1.5;
 #ifdef FILM
     // what the film reflects, by wavelength; it lets the rest through (alpha: its share)
-    vec3 reflectance = film_reflectance(x, cos_i, center, radius);
+    vec3 reflectance = film_reflectance(x, cos_i, center, radius, film0);
     float alpha = clamp(dot(reflectance, vec3(0.2126, 0.7152, 0.0722)) + 0.02, 0.0, 1.0);
     return vec4(env * reflectance + vec3(spec), alpha);
 #else

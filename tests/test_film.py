@@ -105,3 +105,29 @@ def test_interference_off_compiles_no_film_code(gl, tmp_path):
     from foamcli.render.draw import Renderer
     assert "FILM" not in Renderer(gl, 16, 16, samples=1).features
     assert "FILM" in Renderer(gl, 16, 16, samples=1, film=FILM).features
+
+
+def test_each_bubble_drains_from_its_own_thickness(gl, tmp_path):
+    from conftest import foamsim
+    from foamcli.render.draw import Renderer
+    from foamcli.sim.trajectory import Trajectory
+    p, radii = np.array([[0.0, 0.0, 0.0], [0.12, 0.0, 0.0]]), np.array([0.05, 0.05])
+    cam = {"position": [0.06, 0.02, 0.35], "target": [0.06, 0, 0], "up": [0, 1, 0], "fov": 40, "orbit": 0}
+    none = (np.zeros(3, int), np.zeros((0, 4), np.float32), np.zeros((0, 2), np.float32))
+    for surfaces in ("exact", "mesh"):
+        r = Renderer(gl, 160, 80, samples=1, film=FILM, walls=False, surfaces=surfaces)
+        frames = [r.draw(p, radii, np.zeros(2, bool), np.ones(2, bool), none, cam, 0.0, 0.3,
+                         film_thickness=f).astype(float)
+                  for f in ([np.nan, np.nan], [150.0, np.nan], [600.0, 600.0])]
+        changed = np.abs(frames[0][:, :80] - frames[1][:, :80]).sum(axis=2)          # the first's film
+        assert (changed > 6).mean() > 0.05 and changed.max() > 20, surfaces
+        assert np.array_equal(frames[0][:, 80:], frames[1][:, 80:]), surfaces        # not the other's
+        assert np.array_equal(frames[0], frames[2]), surfaces                         # NaN: the default
+    path = tmp_path / "s.yaml"
+    path.write_text("simulation: {steps: 2}\nbubbles:\n"
+                    "  - {position: [0, 0, 0], radius: 0.05, film_thickness: 150}\n"
+                    "  - {position: [0.12, 0, 0], radius: 0.05}\n")
+    res = foamsim("simulate", path, "-o", tmp_path / "t.npz")
+    assert res.returncode == 0, res.stderr
+    films = Trajectory.load(tmp_path / "t.npz").film_thickness
+    assert films[0] == 150.0 and np.isnan(films[1])

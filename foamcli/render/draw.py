@@ -217,7 +217,6 @@ class Renderer:
         if shading and self.film_texture is not None:
             self.film_texture.use(4)
             self._set(prog, "u_film", 4)
-            self._set(prog, "u_film_thickness", float(self.film["thickness"]))
             self._set(prog, "u_film_drainage", float(self.film["drainage"]))
             self._set(prog, "u_time", float(self._time))
         if "WALLS" in self.features:
@@ -237,14 +236,18 @@ class Renderer:
         return order, px
 
     def draw(self, p, r, smoky, alive, walls, camera: dict, t: float, extent: float,
-             smoke=None) -> np.ndarray:
+             smoke=None, film_thickness=None) -> np.ndarray:
         """One frame as (height, width, 3) uint8 sRGB.
 
         p (n, 3), r (n,), smoky, alive (n,) bool; walls = (offsets (n+1,), planes (w, 4),
         infos (w, 2)) from ``frame_walls``; camera: the scene's camera block; t: time, s;
         smoke: (density (n,) 1/m, colour (n, 3) in [0, 1]) of the smoky bubbles' medium
-        (ray-cast path), or None for SMOKE_DENSITY and SMOKE_COLOUR.
+        (ray-cast path), or None for SMOKE_DENSITY and SMOKE_COLOUR; film_thickness: (n,)
+        each film's thickness at its bottom at t = 0, nm (NaN or None: the film's default).
         """
+        films = np.full(len(r), np.nan) if film_thickness is None else np.asarray(film_thickness, float)
+        if self.film is not None:
+            films = np.where(np.isnan(films), float(self.film["thickness"]), films)
         ctx, mgl = self.ctx, self.mgl
         eye, vp = view_projection(camera, t, self.width / self.height, extent)
         self._time = t
@@ -268,9 +271,9 @@ class Renderer:
             ctx.disable(mgl.CULL_FACE)
             self._set(prog, "u_pixel_angle", 2.0 / vp[1, 1] / self.height)
             self._draw_cells(prog, order, p, r, smoke_arrays(smoky, smoke), walls[0],
-                             up=camera["up"])
+                             up=camera["up"], films=films)
         else:
-            self._draw_meshes(prog, order, px, p, r, smoky, walls[0])
+            self._draw_meshes(prog, order, px, p, r, smoky, walls[0], films)
         ctx.disable(mgl.CULL_FACE)
         ctx.wireframe = False
         ctx.disable(mgl.BLEND)
@@ -287,7 +290,7 @@ class Renderer:
         raw = self.out.read(components=3, alignment=1)
         return np.frombuffer(raw, np.uint8).reshape(self.height, self.width, 3)[::-1]
 
-    def _draw_meshes(self, prog, order, px, p, r, smoky, offsets):
+    def _draw_meshes(self, prog, order, px, p, r, smoky, offsets, films):
         """The thesis's way: one flattened icosphere per bubble, back faces then front faces."""
         ctx, mgl = self.ctx, self.mgl
         # the film's colour reads the flag only where smoke or the wireframe tell them apart
@@ -298,6 +301,8 @@ class Renderer:
             self._bubble_uniforms(prog, b, p, r, offsets)
             if flag_smoke:
                 self._set(prog, "u_smoky", bool(smoky[b]))
+            if self.film is not None:
+                self._set(prog, "u_film_thickness", float(films[b]))
             if self.wireframe:
                 vao.render(mgl.TRIANGLES)
                 continue
@@ -323,16 +328,16 @@ class Renderer:
             faces = np.array([[0, k, k + 1] for k in range(1, 7)], np.uint32)
             vbo = self.ctx.buffer(corners.tobytes())
             ibo = self.ctx.buffer(faces.tobytes())
-            inst = self.ctx.buffer(reserve=1024 * 9 * 4, dynamic=True)
+            inst = self.ctx.buffer(reserve=1024 * 10 * 4, dynamic=True)
             # one instance layout for every variant; an attribute a variant does not read
             # (the id outside the id pass, the wall range without walls) is skipped
             vao = self.ctx.vertex_array(prog, [(vbo, "2f", "in_corner"),
-                                               (inst, "3f 1f 4f 1f/i", "in_center", "in_radius",
-                                                "in_info", "in_id")], ibo, skip_errors=True)
+                                               (inst, "3f 1f 4f 1f 1f/i", "in_center", "in_radius",
+                                                "in_info", "in_id", "in_film")], ibo, skip_errors=True)
             self._cells = (prog, vao, inst)
         return self._cells
 
-    def _draw_cells(self, prog, order, p, r, smoke, offsets, up=(0.0, 1.0, 0.0)):
+    def _draw_cells(self, prog, order, p, r, smoke, offsets, up=(0.0, 1.0, 0.0), films=None):
         """All bubbles in one instanced draw, far to near; each fragment composites the back
         and the front of its bubble's film (and the smoke between them). smoke: (density
         (n,), colour (n, 3)), density 0 for a clear bubble."""
@@ -341,7 +346,7 @@ class Renderer:
         self._set(prog, "u_up", tuple(float(c) for c in up))
         _, vao, inst = self._cell_vao(prog)
         idx = np.asarray(order)
-        data = np.zeros((len(idx), 9), np.float32)
+        data = np.zeros((len(idx), 10), np.float32)
         data[:, :3] = p[idx]
         data[:, 3] = r[idx]
         data[:, 4] = offsets[idx]
@@ -352,6 +357,8 @@ class Renderer:
         rgb = np.clip(np.round(np.asarray(colour, float)[idx] * 255), 0, 255)
         data[:, 7] = rgb[:, 0] * 65536 + rgb[:, 1] * 256 + rgb[:, 2]
         data[:, 8] = idx
+        if films is not None:
+            data[:, 9] = films[idx]
         raw = data.tobytes()
         if inst.size < len(raw):
             inst.orphan(len(raw))

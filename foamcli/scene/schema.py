@@ -125,6 +125,9 @@ SCENE = _obj(
         smoky=Field("boolean", "filled with smoke (its look: smoke)", False),
         smoke=_smoke("the smoke inside a smoky bubble: a medium the exact surfaces draw "
                      "(the mesh path draws it milky white)"),
+        film_thickness=_num("nm: this bubble's film at its bottom at t = 0 (default: "
+                            "render.film.thickness)", None, minimum=0.0, maximum=5000.0,
+                            nullable=True),
         spawn=_num("s: the bubble enters the scene at this time", 0.0, minimum=0.0,
                    maximum=MAX_TIME),
     )),

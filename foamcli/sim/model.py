@@ -79,6 +79,7 @@ class Model:
     # the smoke of each bubble, drawn where smoky: extinction 1/m (0 for clear), albedo RGB
     smoke_density: np.ndarray | None = None   # (n,)
     smoke_colour: np.ndarray | None = None    # (n, 3)
+    film_thickness: np.ndarray | None = None  # (n,) nm; NaN: the scene's default
 
     @property
     def n(self) -> int:
@@ -125,19 +126,21 @@ def build_model(scene) -> Model:
     params = params_from_scene(sim)
     pos, vel, rad, mass, smoky, spawn = [], [], [], [], [], []
     smoke = []      # (density, colour) of every bubble's smoke (drawn only where smoky)
+    films = []      # each bubble's film thickness, nm (NaN: the scene's render.film default)
     sphere = []     # (index, sphere radii) of inflated foams
     anchors = []    # (index, point, k, release, origin, normal, centre index)
 
-    def add(p, r, v=(0.0, 0.0, 0.0), m=None, s=False, t=0.0, look=None):
+    def add(p, r, v=(0.0, 0.0, 0.0), m=None, s=False, t=0.0, look=None, film=None):
         pos.append(np.asarray(p, float)); vel.append(np.asarray(v, float)); rad.append(float(r))
         mass.append(float(default_mass(r)) if m is None else float(m))
         smoky.append(bool(s)); spawn.append(float(t))
         smoke.append((look["density"], look["colour"]) if s and look else (0.0, [0.0, 0.0, 0.0]))
+        films.append(np.nan if film is None else float(film))
         return len(pos) - 1
 
     for b in data["bubbles"]:
         add(b["position"], b["radius"], b["velocity"], b["mass"], b["smoky"], b["spawn"],
-            b["smoke"])
+            b["smoke"], b["film_thickness"])
 
     seed = sim["seed"]
     for fi, f in enumerate(data["formations"]):
@@ -176,6 +179,7 @@ def build_model(scene) -> Model:
         params=params, name=data["name"],
         smoke_density=np.array([d for d, _ in smoke], float),
         smoke_colour=np.array([c for _, c in smoke], float).reshape(n, 3),
+        film_thickness=np.array(films, float),
     )
     if sphere:
         model.sphere_radii0 = model.radii.copy()

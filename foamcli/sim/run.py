@@ -59,4 +59,5 @@ def _package(model: Model, records: list[State], complete: bool = True, message:
                                for s in records], dtype=np.float64).reshape(f, n),
         smoke_density=None if model.smoke_density is None else model.smoke_density.copy(),
         smoke_colour=None if model.smoke_colour is None else model.smoke_colour.copy(),
+        film_thickness=None if model.film_thickness is None else model.film_thickness.copy(),
         complete=complete, message=message)

@@ -15,10 +15,13 @@ F records of N bubbles, every bubble of the scene in its fixed order:
                                     equal to radii under free-radius
     smoke_density (N,)     float64  the smoke of each smoky bubble: extinction, 1/m (0: clear)
     smoke_colour (N, 3)    float64  its albedo, linear RGB in [0, 1]
+    film_thickness (N,)    float64  each film's thickness at its bottom at t = 0, nm (NaN:
+                                    the scene's render.film.thickness)
     complete    ()         bool     False when a numerical fault stopped the run (message)
 
 A file without sphere_radii (from before volume preservation) reads as radii throughout;
-one without smoke_density and smoke_colour draws its smoky bubbles with the default smoke.
+one without smoke_density and smoke_colour draws its smoky bubbles with the default smoke,
+one without film_thickness every film at the scene's thickness.
 """
 from __future__ import annotations
 
@@ -49,6 +52,7 @@ class Trajectory:
     sphere_radii: np.ndarray | None = None   # (F, N) m; None: radii throughout
     smoke_density: np.ndarray | None = None  # (N,) 1/m; None: the default smoke
     smoke_colour: np.ndarray | None = None   # (N, 3)
+    film_thickness: np.ndarray | None = None  # (N,) nm, NaN: the default; None: all default
     complete: bool = True    # False when the run stopped early (see message)
     message: str = ""
 
@@ -74,6 +78,8 @@ class Trajectory:
                     **({} if self.smoke_density is None else
                        {"smoke_density": self.smoke_density.astype(np.float64),
                         "smoke_colour": self.smoke_colour.astype(np.float64)}),
+                    **({} if self.film_thickness is None else
+                       {"film_thickness": self.film_thickness.astype(np.float64)}),
                     complete=np.array(self.complete), message=np.array(self.message))
                 fh.flush()
                 os.fsync(fh.fileno())
@@ -111,7 +117,11 @@ class Trajectory:
                 or colour.dtype.kind != "f")):
             raise SceneError(f"expected smoke_density ({n},) and smoke_colour ({n}, 3) float "
                              "arrays together", path, key="smoke_density")
+        films = arrays.get("film_thickness")
+        if films is not None and (films.shape != (n,) or films.dtype.kind != "f"):
+            raise SceneError(f"expected a ({n},) float array, got {films.shape} {films.dtype}",
+                             path, key="film_thickness")
         return cls(arrays["t"], arrays["step"], arrays["positions"], arrays["velocities"],
                    arrays["radii"], arrays["masses"], arrays["smoky"], arrays["alive"], sphere,
-                   density, colour, bool(arrays.get("complete", np.array(True))),
+                   density, colour, films, bool(arrays.get("complete", np.array(True))),
                    str(arrays.get("message", np.array(""))))
