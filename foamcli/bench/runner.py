@@ -183,8 +183,8 @@ def farm_caption(f) -> str:
     return (f"`foamsim render {f['scene']} --frames 0-{f['frames'] - 1} -o show.mp4` "
             f"({f['size']}), in one process and with `--workers N` (a local Dask cluster); "
             f"median of {f['repeats']}, the cluster's start apart. On one machine llvmpipe "
-            "already draws on every core, so local workers gain little: the farm is for "
-            "many machines.")
+            "already draws on every core, so local workers cannot gain, and each frame's "
+            "trip as a PNG (encode, send, decode) costs: the farm is for many machines.")
 
 
 def stability_tables(s) -> str:
