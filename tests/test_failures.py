@@ -20,7 +20,7 @@ from PIL import Image
 
 from foamcli import load_scene_text
 from foamcli.errors import SceneError
-from conftest import ROOT, foamsim
+from conftest import ROOT, default_sigint, foamsim, wait_until
 
 SCENE_FILES = sorted(os.path.join(ROOT, "scenes", f) for f in os.listdir(os.path.join(ROOT, "scenes"))
                      if f.endswith(".yaml"))
@@ -376,24 +376,7 @@ LONG = SMALL.replace("steps: 60", "steps: 1200")
 LONG_FRAMES = 601
 
 
-def _wait_until(ready, proc, timeout=60.0):
-    """Poll until ready() while proc still runs: the signal must land mid-render."""
-    end = time.monotonic() + timeout
-    while not ready():
-        assert proc.poll() is None, "the render finished before it could be interrupted"
-        assert time.monotonic() < end, "the render never got going"
-        time.sleep(0.02)
-
-
-def _default_sigint():
-    # a shell starts background jobs (make test &, nohup, some CI runners) with SIGINT
-    # ignored, and children inherit that; foamsim rightly keeps an inherited SIG_IGN, so
-    # the renders these tests interrupt start with the default action, however the suite
-    # itself was started
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
-def _render(args, cwd, preexec_fn=_default_sigint):
+def _render(args, cwd, preexec_fn=default_sigint):
     return subprocess.Popen([sys.executable, "-m", "foamcli", "render", *map(str, args)], cwd=cwd,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=preexec_fn)
@@ -420,7 +403,7 @@ def test_interrupted_png_render_resumes_byte_identical(reference_frames, tmp_pat
         out.mkdir()
         proc = _render([scene, "-o", out / "f_###.png"], tmp_path)
         # some frames written, then a random moment while later ones are drawn and saved
-        _wait_until(lambda: len(os.listdir(out)) >= 5, proc)
+        wait_until(lambda: len(os.listdir(out)) >= 5, proc)
         time.sleep(rng.uniform(0.0, 0.3))
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=120)
@@ -447,7 +430,7 @@ def test_interrupted_mp4_render_leaves_no_final_file(tmp_path, sig):
 
     def encoding():        # the temporary MP4 exists and ffmpeg has written into it
         return any(".part-" in f and os.path.getsize(tmp_path / f) > 2000 for f in os.listdir(tmp_path))
-    _wait_until(encoding, proc)
+    wait_until(encoding, proc)
     proc.send_signal(sig)
     proc.communicate(timeout=120)
     assert not os.path.exists(tmp_path / "show.mp4")
@@ -467,7 +450,7 @@ def test_a_render_started_with_sigint_ignored_keeps_ignoring_it(tmp_path):
     scene = tmp_path / "long.yaml"
     scene.write_text(LONG.replace("steps: 1200", "steps: 300"))
     proc = _render([scene, "-o", tmp_path / "f_###.png"], tmp_path, preexec_fn=_ignore_sigint)
-    _wait_until(lambda: len(os.listdir(tmp_path)) >= 5, proc)
+    wait_until(lambda: len(os.listdir(tmp_path)) >= 5, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err

@@ -12,7 +12,7 @@ import numpy as np
 import psutil
 import pytest
 
-from conftest import foamsim
+from conftest import default_sigint, foamsim, wait_until
 
 from foamcli.farm import chunks_of
 
@@ -107,25 +107,15 @@ def _workers_of(pid: int) -> list:
 
 
 def _start(args, cwd):
-    def default_sigint():        # however the suite was started (see test_failures)
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
     return subprocess.Popen([sys.executable, "-m", "foamcli", "render", *map(str, args)], cwd=cwd,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=default_sigint)
 
 
-def _wait(ready, proc, timeout=120.0):
-    end = time.monotonic() + timeout
-    while not ready():
-        assert proc.poll() is None, "the render ended before the test could act on it"
-        assert time.monotonic() < end, "the render never got going"
-        time.sleep(0.01)
-
-
 def test_a_worker_killed_mid_render_loses_no_frame(single, tmp_path):
     out = tmp_path / "f_###.png"
     proc = _start([single / "big.yaml", "-o", out, "--workers", "2"], tmp_path)
-    _wait(lambda: len(_workers_of(proc.pid)) == 2 and _pngs(tmp_path), proc)
+    wait_until(lambda: len(_workers_of(proc.pid)) == 2 and _pngs(tmp_path), proc, timeout=120)
     done_at_kill = len(_pngs(tmp_path))
     victim = _workers_of(proc.pid)[0]
     victim.kill()
@@ -139,8 +129,8 @@ def test_a_worker_killed_mid_render_loses_no_frame(single, tmp_path):
 
 def test_ctrl_c_stops_the_cluster_and_leaves_no_final_file(single, tmp_path):
     proc = _start([single / "big.yaml", "-o", tmp_path / "show.mp4", "--workers", "2"], tmp_path)
-    _wait(lambda: len(_workers_of(proc.pid)) == 2 and any(".part-" in f for f in os.listdir(tmp_path)),
-          proc)
+    wait_until(lambda: len(_workers_of(proc.pid)) == 2 and any(".part-" in f for f in os.listdir(tmp_path)),
+               proc, timeout=120)
     workers = _workers_of(proc.pid)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)

@@ -3,8 +3,7 @@ reference: the characteristic (transfer) matrix of a single layer, Born & Wolf Â
 import numpy as np
 import pytest
 
-from foamcli.render.film import (FILM_N, WAVELENGTHS_NM, cie_1931, film_reflectance,
-                                 reflectance_table)
+from foamcli.render.film import FILM_N, cie_1931, film_reflectance, reflectance_table
 
 
 def transfer_matrix_reflectance(d_nm, cos_i, lam_nm, n=FILM_N):
