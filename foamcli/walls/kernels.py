@@ -72,6 +72,54 @@ def _meets(gx, gy, S, w, rho, tol, yx, yy):
 
 
 @nb.njit(cache=True)
+def _prune(gx, gy, S, w, rho, keep, px, py, qx, qy):
+    """The lines of (gx, gy, S)[:w] that bound the region, moved to the front in their
+    order; returns how many. The region within the octagon circumscribing the disk is
+    clipped by each line in turn (a convex polygon, Sutherland-Hodgman); a line whose
+    slack exceeds ``keep`` at every vertex left does not touch it, and a convex region is
+    the intersection of the half-planes that touch it, so within the disk nothing it
+    decides or measures changes without that line (its cap on the circle lies in the
+    others'). Where the polygon is clipped away (a region left within the tolerance
+    only), all lines stay. px, py, qx, qy: scratch of at least 8 + w."""
+    if w <= 3:
+        return w
+    reach = rho / math.cos(math.pi / 8.0)
+    count = 8
+    for v in range(8):
+        angle = math.pi / 8.0 + v * math.pi / 4.0
+        px[v], py[v] = reach * math.cos(angle), reach * math.sin(angle)
+    for l in range(w):
+        out = 0
+        for v in range(count):
+            u = v + 1 if v + 1 < count else 0
+            sa = S[l] - (gx[l] * px[v] + gy[l] * py[v])
+            sb = S[l] - (gx[l] * px[u] + gy[l] * py[u])
+            if sa >= 0.0:
+                qx[out], qy[out] = px[v], py[v]
+                out += 1
+            if (sa >= 0.0) != (sb >= 0.0):
+                f = sa / (sa - sb)
+                qx[out], qy[out] = px[v] + f * (px[u] - px[v]), py[v] + f * (py[u] - py[v])
+                out += 1
+        if out == 0:
+            return w
+        for v in range(out):
+            px[v], py[v] = qx[v], qy[v]
+        count = out
+    kept = 0
+    for l in range(w):
+        touches = False
+        for v in range(count):
+            if S[l] - (gx[l] * px[v] + gy[l] * py[v]) <= keep:
+                touches = True
+                break
+        if touches:
+            gx[kept], gy[kept], S[kept] = gx[l], gy[l], S[l]
+            kept += 1
+    return kept
+
+
+@nb.njit(cache=True)
 def _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order):
     """disk.boundary for one disk: each line's piece [lo, hi] (0, 0: none); returns the
     angle of the circle left. starts, ends, order: scratch of at least 2w."""
@@ -193,6 +241,10 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         starts = np.empty(2 * width)
         ends = np.empty(2 * width)
         order = np.empty(2 * width, np.int64)
+        px = np.empty(8 + width)
+        py = np.empty(8 + width)
+        qx = np.empty(8 + width)
+        qy = np.empty(8 + width)
         first = part * len(subset) // parts
         last = (part + 1) * len(subset) // parts
         for t in range(first, last):
@@ -200,7 +252,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
             killer[q] = _decide_one(p, r, pi[q], pj[q], indptr, indices, slack, face_ramp,
                                     geometry, killer[q], t, weight, area, h_i, h_j, omega_i,
                                     omega_j, lens, dist, gx, gy, S, lo, hi, yx, yy, starts,
-                                    ends, order, nodes, weights)
+                                    ends, order, px, py, qx, qy, nodes, weights)
 
 
 @nb.njit(cache=True, inline="always")
@@ -218,7 +270,7 @@ def _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz):
 @nb.njit(cache=True)
 def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, killer, t, weight,
                 area, h_i, h_j, omega_i, omega_j, lens, dist, gx, gy, S, lo, hi, yx, yy,
-                starts, ends, order, nodes, weights):
+                starts, ends, order, px, py, qx, qy, nodes, weights):
     """decide_faces for the pair (i, j), into row t; returns the bubble that hides its
     wall (-1: none)."""
     dx, dy, dz = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], p[j, 2] - p[i, 2]
@@ -284,6 +336,7 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, killer,
     tol = slack * scale
     if w > 0 and not _meets(gx, gy, S, w, rho, tol, yx, yy):
         return -1
+    w = _prune(gx, gy, S, w, rho, tol, px, py, qx, qy)    # the lines that bound the face
     arc = _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order)
     covered = 0.5 * rho2 * arc
     for l in range(w):
