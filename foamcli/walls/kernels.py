@@ -245,6 +245,8 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         py = np.empty(8 + width)
         qx = np.empty(8 + width)
         qy = np.empty(8 + width)
+        mark = np.full(len(indptr) - 1, -1, np.int64)    # which row marked each bubble last
+        stamped = np.full(1, -1, np.int64)
         first = part * len(subset) // parts
         last = (part + 1) * len(subset) // parts
         for t in range(first, last):
@@ -252,7 +254,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
             killer[q] = _decide_one(p, r, pi[q], pj[q], indptr, indices, slack, face_ramp,
                                     geometry, killer[q], t, weight, area, h_i, h_j, omega_i,
                                     omega_j, lens, dist, gx, gy, S, lo, hi, yx, yy, starts,
-                                    ends, order, px, py, qx, qy, nodes, weights)
+                                    ends, order, px, py, qx, qy, mark, stamped, nodes, weights)
 
 
 @nb.njit(cache=True, inline="always")
@@ -270,7 +272,7 @@ def _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz):
 @nb.njit(cache=True)
 def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, killer, t, weight,
                 area, h_i, h_j, omega_i, omega_j, lens, dist, gx, gy, S, lo, hi, yx, yy,
-                starts, ends, order, px, py, qx, qy, nodes, weights):
+                starts, ends, order, px, py, qx, qy, mark, stamped, nodes, weights):
     """decide_faces for the pair (i, j), into row t; returns the bubble that hides its
     wall (-1: none)."""
     dx, dy, dz = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], p[j, 2] - p[i, 2]
@@ -300,21 +302,16 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, killer,
         gn = math.sqrt(g1 * g1 + g2 * g2)
         if (s < 0.0) if gn < 1e-12 * scale else (s / gn <= -rho):
             return killer
-    # the third bubbles: the sorted rows of i and j merged
-    a, a1, b, b1 = indptr[i], indptr[i + 1], indptr[j], indptr[j + 1]
+    # the third bubbles: row j's members that row i holds (marked with i, once for the
+    # run of pairs of one i: the pairs come sorted by i); in order of k, as a merge
+    if stamped[0] != i:
+        for a in range(indptr[i], indptr[i + 1]):
+            mark[indices[a]] = i
+        stamped[0] = i
     w = 0
-    while a < a1 and b < b1:
-        ka, kb = indices[a], indices[b]
-        if ka < kb:
-            a += 1
-            continue
-        if kb < ka:
-            b += 1
-            continue
-        k = ka
-        a += 1
-        b += 1
-        if k == i or k == j:
+    for b in range(indptr[j], indptr[j + 1]):
+        k = indices[b]
+        if mark[k] != i or k == i or k == j:
             continue
         g1, g2, s = _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
         gn = math.sqrt(g1 * g1 + g2 * g2)
