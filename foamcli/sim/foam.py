@@ -86,18 +86,15 @@ def inflate(p: np.ndarray, r: np.ndarray):
     hold a fraction of their air; started like that, the sphere radii would leap and the
     springs throw the foam apart. The scaled foam holds its air on the whole; the solver
     then finds each bubble's own radius."""
-    from ..walls.cells import cells
-    from ..walls.faces import face_geometry
+    from .contacts import ContactFinder
     if len(r) < 2:
         return p, r
-    pairs = cKDTree(p).query_pairs(2.0 * float(r.max()), output_type="ndarray")
-    i, j = pairs[:, 0], pairs[:, 1]
-    keep = np.linalg.norm(p[j] - p[i], axis=1) < r[i] + r[j]
-    i, j = i[keep], j[keep]
-    order = np.argsort(i * len(r) + j)
-    i, j = i[order], j[order]
-    _, geometry = face_geometry(p, r, i, j)
-    held = cells(r, np.ones(len(r), bool), i, j, geometry).volume.sum()
+    # the cells at the free radii, decided by the finder's compiled kernel (the numpy
+    # reference of walls/faces.py holds every candidate's lines at once: 24 kB a bubble)
+    alive = np.ones(len(r), bool)
+    finder = ContactFinder(r, with_geometry=True)
+    finder.springs(p, alive)
+    held = float(finder.cells(r, alive).volume.sum())
     beta = float(np.cbrt(np.sum(4.0 / 3.0 * np.pi * r ** 3) / held)) if held > 0 else 1.0
     centre = p.mean(axis=0)
     return centre + (p - centre) * beta, r * beta
