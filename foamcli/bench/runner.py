@@ -116,6 +116,29 @@ def timing_table(t) -> str:
     return _table(header, rows)
 
 
+def volume_cost_table(t) -> str | None:
+    """What keeping the air costs: the default (volume: preserve) against free-radius."""
+    rows = []
+    for r in t["rows"]:
+        v = r.get("volume_cost")
+        if not v:
+            continue
+        free = v["free_radius"]
+        ratio = lambda key: None if v.get(key) is None else f"{v[key]:.2f}x"   # noqa: E731
+        rows.append([f"{r['bubbles']:,}", _rate(r["moving"]), _rate(free["moving"]), ratio("moving_ratio"),
+                     _rate(r.get("settled")), _rate(free.get("settled")), ratio("settled_ratio")])
+    if not rows:
+        return None
+    return _table(["bubbles", "moving: preserve", "moving: free-radius", "step time ratio",
+                   "settled: preserve", "settled: free-radius", "step time ratio"], rows)
+
+
+VOLUME_COST_CAPTION = ("What keeping the air costs: the same foam under `volume: free-radius` "
+                       "(the thesis's rule: grown, not spread, no volume solve), its phases timed "
+                       "the same way, steps/s (step p10–p90); the ratio is the default's mean "
+                       "step over free-radius's (issue 17 asks for at most 1.3x at 10,000):")
+
+
 def timing_notes(t) -> list[str]:
     c = t.get("compile") or {}
     return [f"The foams: {t['foam']}. Moving: the first {t['moving_steps']} steps after "
@@ -218,6 +241,9 @@ def markdown(report, figures=()) -> str:
         lines[2] = lines[2].rstrip(".") + f", finished {report['finished']}."
     if "timing" in report:
         lines += ["## Timing", "", timing_table(report["timing"]), "", *timing_notes(report["timing"]), ""]
+        cost = volume_cost_table(report["timing"])
+        if cost:
+            lines += [VOLUME_COST_CAPTION, "", cost, ""]
     if "accuracy" in report:
         a = report["accuracy"]
         lines += ["## Error against run time", "",
@@ -306,6 +332,9 @@ def readme_block(report) -> str:
                            None if r.get("memory_bytes_per_bubble") is None
                            else f"{r['memory_bytes_per_bubble']:,.0f}"]
                           for r in t["rows"] if r["bubbles"] >= 10]), ""]
+        cost = volume_cost_table(t)
+        if cost:
+            lines += [VOLUME_COST_CAPTION, "", cost, ""]
     if "accuracy" in report:
         lines += ["The cheapest configuration for an error (mean bubble radii at T):", ""]
         for name, sc in report["accuracy"]["scenes"].items():

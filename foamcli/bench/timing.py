@@ -14,7 +14,9 @@ measured from scratch in every run, nothing cached:
   thesis_method.py) from the same grown foam over the same number of moving steps, timed
   the same way, and the speed-up against it (n <= THESIS_METHOD_LIMIT);
 - drawing alone, 1280x720 with everything on, and simulation + drawing (n <= DRAW_LIMIT);
-- peak memory per bubble above the interpreter's own (n >= MEMORY_FROM).
+- peak memory per bubble above the interpreter's own (n >= MEMORY_FROM);
+- what keeping the air costs (VOLUME_COST_SIZES): the same phases under ``volume:
+  free-radius``, and the default's mean step against that one's.
 
 "Settled" is judged inside the foam: each step's moves less the foam's best rigid motion
 (it falls and may turn as a whole), in radii: the median below CALM_MOVE and the largest
@@ -60,6 +62,8 @@ THESIS_METHOD_LIMIT = 600    # dense 3n x 3n Cholesky up to this size (n = 600: 
 DRAW_LIMIT = 1000
 MEMORY_FROM = 10_000
 DRAW_FRAMES = 20
+VOLUME_COST_SIZES = (1_000, 10_000)     # rows timed again under volume: free-radius
+QUICK_VOLUME_COST_SIZES = (120,)
 
 FOAM_SCENE = """
 name: bench foam {n}
@@ -174,16 +178,13 @@ def time_drawing(ctx, scene, model, state, solver) -> dict:
     return out
 
 
-def time_row(n: int, quick: bool, ctx=None, echo=None) -> dict:
-    """One row of the table (the module's docstring says what each figure is)."""
-    gc.collect()
-    rss0, peak0 = _rss_bytes(), _peak_bytes()
-    scene, model = bench_scene(n)
+def time_phases(model, quick: bool, n: int) -> tuple[dict, Stepper]:
+    """{moving, settle, settled} of a freshly grown foam (the module's docstring), and
+    the stepper that ran them."""
     moving_steps = QUICK_MOVING_STEPS if quick else MOVING_STEPS
     stepper = Stepper(model)
     moving = [stepper.step() for _ in range(moving_steps)]
-    row = {"bubbles": n, "moving": step_stats(moving),
-           "contacts": stepper.solver.last.contacts}
+    out = {"moving": step_stats(moving), "contacts": stepper.solver.last.contacts}
     # settle: on until settled, at most the row's time (quick: steps)
     t0, taken = time.perf_counter(), 0
     deadline = t0 + 60.0 * SETTLE_MINUTES.get(n, 2.0)
@@ -193,11 +194,39 @@ def time_row(n: int, quick: bool, ctx=None, echo=None) -> dict:
         stepper.step()
         taken += 1
     settled = stepper.calm >= SETTLED_FOR
-    row["settle"] = {"steps": moving_steps + taken, "seconds": float(sum(moving) + time.perf_counter() - t0),
+    out["settle"] = {"steps": moving_steps + taken, "seconds": float(sum(moving) + time.perf_counter() - t0),
                      "settled": settled}
     if settled:
-        row["settled"] = step_stats([stepper.step() for _ in range(QUICK_SETTLED_STEPS if quick
+        out["settled"] = step_stats([stepper.step() for _ in range(QUICK_SETTLED_STEPS if quick
                                                                    else SETTLED_STEPS)])
+    return out, stepper
+
+
+def volume_cost(n: int, quick: bool, preserved: dict) -> dict:
+    """What keeping the air costs (issue 17): the same foam under ``volume: free-radius``
+    (the thesis: grown, not spread, no volume solve), its phases timed the same way, and
+    the default's step against it, moving and settled (1.3: the default's steps take 30%
+    longer)."""
+    extent = 0.04 * max(n, 1) ** (1 / 3)
+    text = FOAM_SCENE.format(n=n, cam=2.2 * extent + 0.1, camy=1.2 * extent + 0.05)
+    free, _ = time_phases(build_model(load_scene_text(text + "simulation: {volume: free-radius}\n")),
+                          quick, n)
+    out = {"free_radius": free}
+    for phase in ("moving", "settled"):
+        if preserved.get(phase, {}).get("steps") and free.get(phase, {}).get("steps"):
+            out[f"{phase}_ratio"] = preserved[phase]["mean_s"] / free[phase]["mean_s"]
+    return out
+
+
+def time_row(n: int, quick: bool, ctx=None, echo=None) -> dict:
+    """One row of the table (the module's docstring says what each figure is)."""
+    gc.collect()
+    rss0, peak0 = _rss_bytes(), _peak_bytes()
+    scene, model = bench_scene(n)
+    moving_steps = QUICK_MOVING_STEPS if quick else MOVING_STEPS
+    phases, stepper = time_phases(model, quick, n)
+    row = {"bubbles": n, **phases}
+    settled = row["settle"]["settled"]
     if echo:
         echo(f"    {n} bubbles: moving {row['moving'].get('steps_per_s', 0):.3g} steps/s, "
              f"{'settled' if settled else 'not settled'} after {row['settle']['steps']} steps "
@@ -211,6 +240,10 @@ def time_row(n: int, quick: bool, ctx=None, echo=None) -> dict:
                                            / row["thesis_method"]["steps_per_s"])
     if ctx is not None and n <= DRAW_LIMIT:
         row.update(time_drawing(ctx, scene, model, stepper.state, stepper.solver))
+    if n in (QUICK_VOLUME_COST_SIZES if quick else VOLUME_COST_SIZES):
+        del stepper
+        gc.collect()
+        row["volume_cost"] = volume_cost(n, quick, row)
     if n in THESIS_FPS:
         ref = THESIS_FPS[n]
         row.update(thesis_cholesky_on=ref[0], thesis_cholesky_off=ref[1],
