@@ -72,6 +72,50 @@ def test_springs_with_carried_near_scan_equal_fresh_ones(settling_foam):
     assert carried > 5
 
 
+def test_springs_with_new_radii_keep_their_scan_and_equal_fresh_ones(settling_foam):
+    """Sphere radii change every step under volume: preserve; the spring set keeps its
+    scan for squeezed pairs across them (SpringSet.with_radii, bounded by how far the
+    radii moved the rest lengths). What it hands out must equal a fresh set's, as radii
+    grow until pairs are squeezed."""
+    r, frames = settling_foam
+    p = frames[-1]
+    alive = np.ones(len(r), bool)
+    finder = ContactFinder(r)
+    finder.springs(p, alive)
+    springs = finder._springs_of
+    rng = np.random.default_rng(5)
+    radii, carried, squeezed = r.copy(), 0, 0
+    for _ in range(40):
+        radii = radii + rng.uniform(0.0, 2e-3 * r.min(), len(r))
+        scan = springs._near_p
+        springs = springs.with_radii(radii)
+        got = springs.at(p)
+        carried += springs._near_p is scan
+        fresh = SpringSet(radii, springs.i, springs.j, springs.face).at(p)
+        squeezed += len(got[0]) > np.count_nonzero(springs.face > 0)
+        for a, b in zip(got, fresh):
+            np.testing.assert_array_equal(a, b)
+    assert carried > 10 and squeezed > 10
+
+
+def test_cells_kept_at_the_references_are_not_changed_by_their_use(settling_foam):
+    """ContactFinder.cells keeps the cells at its references while no wall is decided
+    again: asked for other radii and positions in between, it gives the same cells again,
+    and they equal a fresh finder's."""
+    r, frames = settling_foam
+    p, alive = frames[-1], np.ones(len(r), bool)
+    finder = ContactFinder(r, with_geometry=True)
+    finder.springs(p, alive)
+    first = finder.cells(r * 1.001, alive).volume.copy()
+    finder.cells(r * 1.01, alive, p, p * 1.01)
+    assert finder._at_ref is not None
+    again = finder.cells(r * 1.001, alive)
+    np.testing.assert_array_equal(again.volume, first)
+    fresh = ContactFinder(r, with_geometry=True)
+    fresh.springs(p, alive)
+    np.testing.assert_allclose(fresh.cells(r * 1.001, alive).volume, first, rtol=1e-12)
+
+
 KERNEL_CASES = {
     "settling foam": None,                                        # the fixture's foam
     "crowded random": (14, 0.06, 0.03, 0.05),                     # (n, spread, r_min, r_max)
@@ -146,6 +190,7 @@ def test_a_foam_moved_as_a_whole_decides_no_wall_again(settling_foam):
     finder = ContactFinder(r)
     i0, j0, w0 = finder.springs(p, alive)
     decided = finder.visibility_evaluations
+    scan = finder._springs_of._near_p                 # the squeeze rule's scan of soft pairs
     axis = np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5])
     for k, angle in enumerate(np.linspace(0.3, 2.5, 6)):
         # Rodrigues' rotation about axis, then a shift of several metres
@@ -159,6 +204,7 @@ def test_a_foam_moved_as_a_whole_decides_no_wall_again(settling_foam):
         np.testing.assert_allclose(finder.frame[0], rotation, atol=1e-9)
     assert finder.visibility_evaluations == decided
     assert finder.neighbours.list_builds == 1 and finder.neighbours.relists == 0
+    assert finder._springs_of._near_p is scan         # ... not made again either
     # and a deformation is still seen: one bubble moved within the foam is decided again
     bent = moved.copy()
     bent[0] += 0.01 * r.min()

@@ -12,6 +12,8 @@ bubbles that moved relative to the foam (ContactFinder.springs).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -19,11 +21,23 @@ from ..parallel import threads
 from ..walls.cells import Cells, FaceGeometry, cells, curvature
 from ..walls.faces import FACE_RAMP, VISIBILITY_SLACK
 from ..walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, overlap_graph
-from .neighbours import NeighbourList
+from .neighbours import NeighbourList, _squared_distances
 from .rigid import fit_rigid
 from .springs import SpringSet
 
 REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
+
+
+@dataclasses.dataclass
+class _AtReference:
+    """The cells at the finder's references (ContactFinder.cells), kept while they stay."""
+    revision: int                # the finder's _revision they were made at
+    alive: np.ndarray
+    cells: Cells
+    i: np.ndarray                # the pairs with a face ...
+    j: np.ndarray
+    area: np.ndarray             # ... their areas
+    share: np.ndarray            # ... and c/d, the wall's place between the centres
 
 
 class ContactFinder:
@@ -47,6 +61,8 @@ class ContactFinder:
         self._killers = None         # each pair's last hiding bubble (walls/kernels.py) ...
         self._killers_of = None      # ... for these pair keys
         self.visibility_evaluations = 0
+        self._revision = 0           # counts changes of the references or the geometry
+        self._at_ref = None          # _AtReference: the cells at the references
         self.frame = (np.eye(3), np.zeros(3))   # the foam's rigid motion: world = R body + t
         self._last_p = None          # the positions (and who was alive) at the last call
 
@@ -72,7 +88,7 @@ class ContactFinder:
         (pairs and weights depend on distances alone).
         """
         r = self.r if radii is None else np.asarray(radii, dtype=float)
-        world, p = p, self._body(p, alive)
+        p = self._body(p, alive)
         pairs = self.neighbours.overlapping(p, alive, r)
         i, j = pairs
         if len(i) == 0 or (self.rule == "overlap" and not self.with_geometry):
@@ -87,6 +103,7 @@ class ContactFinder:
             self._vis_p, self._vis_r = p.copy(), r.copy()
             weight, geometry = self._decide(p, self._vis_r, i, j, key, np.arange(len(i)))
             self.visibility_evaluations += 1
+            self._revision += 1
         else:
             tau = REUSE_DISTANCE * float(self.r.min())
             dirty = np.sum((p - self._vis_p) ** 2, axis=1) > tau * tau
@@ -102,12 +119,14 @@ class ContactFinder:
                 if geometry is not None:
                     geometry = geometry.take(at) if len(old_key) else FaceGeometry.empty(len(key))
                 new = ~found
+                self._revision += 1
                 # both sorted: the old pairs not found among the new ones
                 back = np.minimum(np.searchsorted(key, old_key), len(key) - 1)
                 gone = old_key[key[back] != old_key] if len(key) else old_key
                 for ends in (i[new], j[new], gone // n, gone % n):
                     dirty[ends] = True
             if dirty.any():
+                self._revision += 1
                 self._vis_p[dirty] = p[dirty]
                 self._vis_r[dirty] = r[dirty]
                 # a wall changes with i, j and the bubbles overlapping both
@@ -130,7 +149,7 @@ class ContactFinder:
         self._vis_pairs, self._weights, self._geometry = key, weight, geometry
         if self.rule == "overlap":          # the walls were decided for the cells alone
             return i, j, np.ones(len(i))
-        return self._springs_of.at(world)
+        return self._springs_of.at(p)              # lengths alone: the foam's own frame will do
 
     def _body(self, p: np.ndarray, alive: np.ndarray) -> np.ndarray:
         """Positions p (n, 3) in the foam's own frame: p less its rigid motion.
@@ -205,17 +224,25 @@ class ContactFinder:
         n = len(self.r)
         if self._vis_pairs is None:
             return cells(radii, alive, np.zeros(0, int), np.zeros(0, int), FaceGeometry.empty(0))
-        key = self._vis_pairs
-        i, j = key // n, key % n
-        at_ref = cells(self._vis_r, alive, i, j, self._geometry)
+        cached = self._at_ref
+        if (cached is None or cached.revision != self._revision
+                or not np.array_equal(cached.alive, alive)):
+            # the cells at the references change only with them: a settled foam reuses them
+            i, j = self._vis_source               # the pairs of the keys _vis_pairs
+            g = self._geometry
+            faced = np.flatnonzero(g.area > 0.0)
+            share = np.clip(g.h_i[faced] / np.maximum(g.d[faced], 1e-300), 0.0, 1.0)
+            cached = self._at_ref = _AtReference(self._revision, alive.copy(),
+                                                 cells(self._vis_r, alive, i, j, g),
+                                                 i[faced], j[faced], g.area[faced], share)
+        at_ref = dataclasses.replace(cached.cells)
         at_ref.volume = at_ref.volume + (at_ref.jacobian @ (radii ** 2 - self._vis_r ** 2)) * alive
         if p_next is not None:
-            g = self._geometry
-            grow = g.area * (np.linalg.norm(p_next[j] - p_next[i], axis=1)
-                             - np.linalg.norm(p[j] - p[i], axis=1))
-            share = np.clip(g.h_i / np.maximum(g.d, 1e-300), 0.0, 1.0)
-            at_ref.volume = at_ref.volume + (np.bincount(i, grow * (1.0 - share), n)
-                                             + np.bincount(j, grow * share, n)) * alive
+            i, j = cached.i, cached.j
+            grow = cached.area * (np.sqrt(_squared_distances(p_next, i, j))
+                                  - np.sqrt(_squared_distances(p, i, j)))
+            at_ref.volume = at_ref.volume + (np.bincount(i, grow * (1.0 - cached.share), n)
+                                             + np.bincount(j, grow * cached.share, n)) * alive
         return at_ref
 
     def wall_curvatures(self, radii: np.ndarray, alive: np.ndarray, i, j) -> np.ndarray:

@@ -52,13 +52,15 @@ class SpringSet:
             old, old_slack = self._near_soft, self._near_slack
             stay = soft[old] & ~np.isin(old, changed, assume_unique=True)
             c = changed[soft[changed]]
-            q = self._near_p
-            slack = np.linalg.norm(q[self.j[c]] - q[self.i[c]], axis=1) - self.rest[c]
-            c, slack = c[slack < self.margin], slack[slack < self.margin]
+            q, qr = self._near_p, self._near_r          # the scan's positions and radii
+            slack = (np.linalg.norm(q[self.j[c]] - q[self.i[c]], axis=1)
+                     - rest_length(qr[self.i[c]], qr[self.j[c]]))
+            c, slack = c[slack < self._near_margin], slack[slack < self._near_margin]
             near = np.concatenate([old[stay], c])
             slack = np.concatenate([old_slack[stay], slack])
             order = np.argsort(slack, kind="stable")
-            new._near_soft, new._near_slack, new._near_p = near[order], slack[order], self._near_p
+            new._near_soft, new._near_slack = near[order], slack[order]
+            new._near_p, new._near_r, new._near_margin = q, qr, self._near_margin
         new._faces = new._faces_only = new._extra = None
         if changed is not None and self._faces is not None and np.array_equal(
                 face[changed] > 0.0, self.face[changed] > 0.0):
@@ -71,35 +73,36 @@ class SpringSet:
 
     def with_radii(self, r):
         """This set for sphere radii r (its rest lengths), the same springs: the pair
-        arrays are kept; the near scan starts again."""
+        arrays are kept, and so is the near scan (_near bounds how far the radii moved
+        the rest lengths since)."""
         new = SpringSet.__new__(SpringSet)
-        new.i, new.j, new.face, new.soft = self.i, self.j, self.face, self.soft
+        new.__dict__.update(self.__dict__)
         new.radii = r
         new.rest = rest_length(r[self.i], r[self.j])
         new.margin = OVERLAP_MARGIN * float(r.min())
-        new._near_p = None
-        new._faces, new._faces_only, new._extra = self._faces, self._faces_only, self._extra
-        if self._faces is not None:
-            new._face_pairs = self._face_pairs
-        if self._extra is not None:
-            new._idx, new._pairs = self._idx, self._pairs
         return new
 
     def _near(self, p):
         """The soft pairs that may be squeezed: those within ``margin`` of their rest length
-        at the last full scan (made again once some bubble has moved half of it), and of
-        those only the ones whose length was under rest + twice the farthest move since."""
-        moved2 = (np.max(np.sum((p - self._near_p) ** 2, axis=1), initial=0.0)
-                  if self._near_p is not None else np.inf)
-        if moved2 > (0.5 * self.margin) ** 2:
+        at the last full scan (made again once the bubbles or their radii have drifted half
+        of it), and of those only the ones whose slack then was under twice that drift. A
+        pair's slack (length - rest) falls by at most twice the farthest move plus twice
+        the largest change of a radius (a rest length changes by at most as much as the
+        radii: |∂L/∂R| <= 1, (5.2))."""
+        drift = np.inf
+        if self._near_p is not None:
+            drift = (np.sqrt(np.max(np.sum((p - self._near_p) ** 2, axis=1), initial=0.0))
+                     + np.max(np.abs(self.radii - self._near_r), initial=0.0))
+        if self._near_p is None or drift > 0.5 * self._near_margin:
             s = self.soft
             slack = np.linalg.norm(p[self.j[s]] - p[self.i[s]], axis=1) - self.rest[s]
             s, slack = s[slack < self.margin], slack[slack < self.margin]
             order = np.argsort(slack, kind="stable")
             self._near_soft, self._near_slack = s[order], slack[order]
-            self._near_p = p.copy()
-            moved2 = 0.0
-        k = int(np.searchsorted(self._near_slack, 2.0 * np.sqrt(moved2), side="right"))
+            self._near_p, self._near_r = p.copy(), np.array(self.radii, float)
+            self._near_margin = self.margin
+            drift = 0.0
+        k = int(np.searchsorted(self._near_slack, 2.0 * drift, side="right"))
         return self._near_soft[:k]
 
     def at(self, p):

@@ -57,7 +57,8 @@ class FaceGeometry:
         return FaceGeometry(z, z.copy(), z.copy(), z.copy(), z.copy(), z.copy(), z.copy())
 
     def take(self, at) -> "FaceGeometry":
-        return FaceGeometry(*(getattr(self, f)[at] for f in self.__dataclass_fields__))
+        """The pairs ``at`` (indices), a new FaceGeometry."""
+        return FaceGeometry(*(getattr(self, f).take(at) for f in self.__dataclass_fields__))
 
     def put(self, at, other: "FaceGeometry") -> None:
         for f in self.__dataclass_fields__:
@@ -132,8 +133,8 @@ def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
         overlapping = np.zeros(n, bool)
         overlapping[i] = overlapping[j] = True
     pairs = (i, j)
-    on = faces.area > 0.0
-    i, j, f = i[on], j[on], faces.take(on)
+    on = np.flatnonzero(faces.area > 0.0)        # indices: cheaper to gather than a mask
+    i, j, f = i.take(on), j.take(on), faces.take(on)
     has_face = np.zeros(n, bool)
     has_face[i] = has_face[j] = True
     # the centre is inside the cell when it is on its own side of every face
