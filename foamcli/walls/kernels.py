@@ -88,7 +88,10 @@ def _prune(gx, gy, S, w, rho, keep, px, py, qx, qy):
     for v in range(8):
         angle = math.pi / 8.0 + v * math.pi / 4.0
         px[v], py[v] = reach * math.cos(angle), reach * math.sin(angle)
+    reach2 = reach * reach                          # the polygon's farthest vertex, squared
     for l in range(w):
+        if S[l] > 0.0 and S[l] * S[l] >= reach2:
+            break                                  # this line and the later (shallower) ones miss it
         out = 0
         for v in range(count):
             u = v + 1 if v + 1 < count else 0
@@ -103,11 +106,16 @@ def _prune(gx, gy, S, w, rho, keep, px, py, qx, qy):
                 out += 1
         if out == 0:
             return w
+        reach2 = 0.0
         for v in range(out):
             px[v], py[v] = qx[v], qy[v]
+            reach2 = max(reach2, qx[v] * qx[v] + qy[v] * qy[v])
         count = out
     kept = 0
+    far = math.sqrt(reach2) + keep
     for l in range(w):
+        if S[l] > far:
+            break                                  # slack above keep at every vertex
         touches = False
         for v in range(count):
             if S[l] - (gx[l] * px[v] + gy[l] * py[v]) <= keep:
