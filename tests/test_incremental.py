@@ -130,7 +130,7 @@ def test_the_compiled_face_kernel_is_the_numpy_reference(case, settling_foam):
     relative; on one thread and on two, bit for bit."""
     import numba
     from foamcli.walls.faces import FACE_RAMP, VISIBILITY_SLACK
-    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, overlap_graph
+    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders, overlap_graph
     from foamcli.sim.neighbours import NeighbourList
     if KERNEL_CASES[case] is None:
         r, frames = settling_foam
@@ -146,7 +146,7 @@ def test_the_compiled_face_kernel_is_the_numpy_reference(case, settling_foam):
         numba.set_num_threads(threads)
         out = [np.full(len(i), np.nan) for _ in range(8)]
         decide_faces(p, r, i, j, np.arange(len(i)), indptr, indices, VISIBILITY_SLACK, FACE_RAMP,
-                     True, np.full(len(i), -1), *out, LENS_NODES, LENS_WEIGHTS, 8)
+                     True, no_hiders(len(i)), *out, LENS_NODES, LENS_WEIGHTS, 8)
         results.append(out)
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     for a, b in zip(*results):
@@ -160,25 +160,29 @@ def test_the_compiled_face_kernel_is_the_numpy_reference(case, settling_foam):
     assert 0 < np.count_nonzero(weight) < len(i) and 0 < np.count_nonzero((weight > 0) & (weight < 1))
 
 
-def test_the_kernel_s_cached_killers_change_no_decision(settling_foam):
-    """Each pair's last hiding bubble is tried first: deciding again with the killers of a
-    decision at other positions gives what deciding afresh gives."""
+def test_the_kernel_s_cached_hiders_change_no_decision(settling_foam):
+    """Each pair's last hiding bubbles are tried first (one that hides the wall alone, or
+    up to HIDERS that hide it together): deciding again with the hiders of a decision at
+    other positions gives what deciding afresh gives, weights and geometry alike."""
     from foamcli.walls.faces import FACE_RAMP, VISIBILITY_SLACK
-    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, overlap_graph
+    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders, overlap_graph
     from foamcli.sim.neighbours import NeighbourList
     r, frames = settling_foam
     i, j = NeighbourList(r).overlapping(frames[-1], np.ones(len(r), bool))
     indptr, indices = overlap_graph(i, j, len(r))
 
-    def decide(p, killers):
+    def decide(p, hiders):
         out = [np.empty(len(i)) for _ in range(8)]
         decide_faces(p, r, i, j, np.arange(len(i)), indptr, indices, VISIBILITY_SLACK, FACE_RAMP,
-                     False, killers, *out, LENS_NODES, LENS_WEIGHTS, 8)
-        return out[0]
-    killers = np.full(len(i), -1)
-    decide(frames[0], killers)                      # killers of another state
-    assert np.count_nonzero(killers >= 0) > len(i) // 4
-    np.testing.assert_array_equal(decide(frames[-1], killers), decide(frames[-1], np.full(len(i), -1)))
+                     True, hiders, *out, LENS_NODES, LENS_WEIGHTS, 8)
+        return out
+    hiders = no_hiders(len(i))
+    decide(frames[0], hiders)                       # hiders of another state
+    assert np.count_nonzero(hiders[:, 0] >= 0) > len(i) // 4
+    assert np.count_nonzero(hiders[:, 1] >= 0) > 0  # some walls hidden only by several together
+    fresh = decide(frames[-1], no_hiders(len(i)))
+    for got, want in zip(decide(frames[-1], hiders), fresh):
+        np.testing.assert_array_equal(got, want)
 
 
 def test_a_foam_moved_as_a_whole_decides_no_wall_again(settling_foam):

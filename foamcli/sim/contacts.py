@@ -20,7 +20,7 @@ import scipy.sparse as sp
 from ..parallel import threads
 from ..walls.cells import Cells, FaceGeometry, cells, curvature
 from ..walls.faces import FACE_RAMP, VISIBILITY_SLACK
-from ..walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, overlap_graph
+from ..walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders, overlap_graph
 from .neighbours import NeighbourList, _squared_distances
 from .rigid import fit_rigid
 from .springs import SpringSet
@@ -58,8 +58,8 @@ class ContactFinder:
         self._vis_source = None      # the overlap arrays they were decided for
         self._springs_of = None      # the SpringSet of those weights
         self._graph = None           # (pair keys, indptr, indices): the overlap graph's rows
-        self._killers = None         # each pair's last hiding bubble (walls/kernels.py) ...
-        self._killers_of = None      # ... for these pair keys
+        self._hiders = None          # each pair's last hiding bubbles (walls/kernels.py) ...
+        self._hiders_of = None       # ... for these pair keys
         self.visibility_evaluations = 0
         self._revision = 0           # counts changes of the references or the geometry
         self._at_ref = None          # _AtReference: the cells at the references
@@ -195,22 +195,24 @@ class ContactFinder:
         geo = FaceGeometry.empty(m) if self.with_geometry else None
         fields = ([geo.area, geo.h_i, geo.h_j, geo.omega_i, geo.omega_j, geo.lens, geo.d]
                   if geo is not None else [np.empty(0)] * 7)
-        if self._killers is None or len(self._killers) != len(key) or self._killers_of is not key:
-            self._killers = self._carry_killers(key)
+        if self._hiders is None or len(self._hiders) != len(key) or self._hiders_of is not key:
+            self._hiders = self._carry_hiders(key)
         decide_faces(p, r, i, j, np.asarray(subset, np.int64), indptr, indices, VISIBILITY_SLACK,
-                     FACE_RAMP, geo is not None, self._killers, weight, *fields, LENS_NODES,
+                     FACE_RAMP, geo is not None, self._hiders, weight, *fields, LENS_NODES,
                      LENS_WEIGHTS, 4 * threads())
         return weight, geo
 
-    def _carry_killers(self, key):
-        """The killers (walls/kernels.decide_faces) of the last pairs carried to pairs
-        ``key`` (-1 for the new ones)."""
-        old_key, old = self._killers_of, self._killers
-        self._killers_of = key
+    def _carry_hiders(self, key):
+        """The hiders (walls/kernels.decide_faces) of the last pairs carried to pairs
+        ``key`` (none for the new ones)."""
+        old_key, old = self._hiders_of, self._hiders
+        self._hiders_of = key
         if old is None or old_key is None or not len(old_key):
-            return np.full(len(key), -1, np.int64)
+            return no_hiders(len(key))
         at = np.minimum(np.searchsorted(old_key, key), len(old_key) - 1)
-        return np.where(old_key[at] == key, old[at], -1).astype(np.int64)
+        carried = old[at]
+        carried[old_key[at] != key] = -1
+        return carried
 
     def cells(self, radii: np.ndarray, alive: np.ndarray, p: np.ndarray | None = None,
               p_next: np.ndarray | None = None) -> Cells:

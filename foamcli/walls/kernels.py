@@ -16,6 +16,12 @@ import numba as nb
 import numpy as np
 
 LENS_NODES, LENS_WEIGHTS = np.polynomial.legendre.leggauss(8)   # Gauss-Legendre, 8 points
+HIDERS = 4                   # bubbles kept per pair that together hid its wall (_meets' first round)
+
+
+def no_hiders(m: int) -> np.ndarray:
+    """(m, HIDERS) int32 of -1: pairs that nothing is known to hide (decide_faces)."""
+    return np.full((m, HIDERS), -1, np.int32)
 
 
 @nb.njit(cache=True, inline="always")
@@ -27,7 +33,8 @@ def _smoothstep(x):
 @nb.njit(cache=True)
 def _meets(gx, gy, S, w, rho, tol, yx, yy):
     """disk.disk_meets_halfplanes for one disk: lines (gx, gy, S)[:w], sorted deepest
-    first; yx, yy: scratch of at least 1 + 2w + w(w-1)/2."""
+    first; yx, yy: scratch of at least 1 + 2w + w(w-1)/2. Returns 0 where the region is
+    left, else k >= 1: the first k lines already leave nothing of the disk."""
     k = 4
     while True:
         k = min(k, w)
@@ -60,14 +67,14 @@ def _meets(gx, gy, S, w, rho, tol, yx, yy):
                 cy += yy[q]
                 ok_count += 1
         if ok_count == 0:
-            return False
+            return k
         cx /= ok_count
         cy /= ok_count
         room = rho - math.sqrt(cx * cx + cy * cy)
         for l in range(w):
             room = min(room, S[l] - (cx * gx[l] + cy * gy[l]))
         if room >= -tol or k >= w:
-            return True
+            return 0
         k *= 2
 
 
@@ -222,15 +229,16 @@ def _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights):
 
 
 @nb.njit(cache=True, parallel=True)
-def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geometry, killer,
+def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geometry, hiders,
                  weight, area, h_i, h_j, omega_i, omega_j, lens, dist, nodes, weights, parts):
     """For the pairs ``subset`` of (pi, pj): face weights (faces.face_weights) into
     ``weight`` and, with ``geometry``, their FaceGeometry fields (cells.py) into area, h_i,
     h_j, omega_i, omega_j, lens, dist (all indexed like subset). Third bubbles come from
-    the overlap graph (indptr, indices: CSR, sorted rows). ``killer`` (indexed like the
-    pairs): a third bubble that hid each pair's wall when it was last decided (-1: none),
-    tried first, and updated: most overlapping pairs are hidden, and mostly by the same
-    bubble from one step to the next. Each thread works through its share of the pairs
+    the overlap graph (indptr, indices: CSR, sorted rows). ``hiders`` (m, HIDERS),
+    indexed like the pairs: the bubbles that hid each pair's wall when it was last
+    decided (-1 padded: none), tried first, and updated: most overlapping pairs are
+    hidden, by one bubble or by a few together, and mostly by the same from one step to
+    the next. Each thread works through its share of the pairs
     with scratch arrays of its own, sized by the graph's widest row. nodes, weights: the
     Gauss-Legendre rule of the lens integral; parts: how many shares to deal out (a few
     per thread)."""
@@ -242,6 +250,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         gx = np.empty(width)
         gy = np.empty(width)
         S = np.empty(width)
+        ids = np.empty(width, np.int64)
         lo = np.empty(width)
         hi = np.empty(width)
         yx = np.empty(1 + 2 * width + width * (width - 1) // 2)
@@ -259,10 +268,10 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         last = (part + 1) * len(subset) // parts
         for t in range(first, last):
             q = subset[t]
-            killer[q] = _decide_one(p, r, pi[q], pj[q], indptr, indices, slack, face_ramp,
-                                    geometry, killer[q], t, weight, area, h_i, h_j, omega_i,
-                                    omega_j, lens, dist, gx, gy, S, lo, hi, yx, yy, starts,
-                                    ends, order, px, py, qx, qy, mark, stamped, nodes, weights)
+            _decide_one(p, r, pi[q], pj[q], indptr, indices, slack, face_ramp, geometry,
+                        hiders[q], t, weight, area, h_i, h_j, omega_i, omega_j, lens, dist,
+                        gx, gy, S, ids, lo, hi, yx, yy, starts, ends, order, px, py, qx, qy,
+                        mark, stamped, nodes, weights)
 
 
 @nb.njit(cache=True, inline="always")
@@ -277,12 +286,32 @@ def _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz):
     return g1, g2, s
 
 
+@nb.njit(cache=True, inline="always")
+def _hidden_by(hide, k):
+    hide[0] = k
+    for h in range(1, len(hide)):
+        hide[h] = -1
+
+
+@nb.njit(cache=True, inline="always")
+def _insert(gx, gy, S, ids, w, g1, g2, dd, gn, k):
+    """Line k into (gx, gy, S, ids)[:w], kept sorted deepest cut first (insertion: few
+    lines, and stable)."""
+    at = w
+    while at > 0 and S[at - 1] > dd:
+        gx[at], gy[at], S[at], ids[at] = gx[at - 1], gy[at - 1], S[at - 1], ids[at - 1]
+        at -= 1
+    gx[at], gy[at], S[at], ids[at] = g1 / gn, g2 / gn, dd, k
+
+
 @nb.njit(cache=True)
-def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, killer, t, weight,
-                area, h_i, h_j, omega_i, omega_j, lens, dist, gx, gy, S, lo, hi, yx, yy,
+def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, t, weight,
+                area, h_i, h_j, omega_i, omega_j, lens, dist, gx, gy, S, ids, lo, hi, yx, yy,
                 starts, ends, order, px, py, qx, qy, mark, stamped, nodes, weights):
-    """decide_faces for the pair (i, j), into row t; returns the bubble that hides its
-    wall (-1: none)."""
+    """decide_faces for the pair (i, j), into row t. ``hide`` (HIDERS,): the bubbles that
+    hid the wall when it was last decided (-1 padded), tried first, and rewritten: one
+    bubble whose half-plane misses the disk, or up to HIDERS whose half-planes leave
+    nothing of it together (all -1: the wall is visible, or nothing hid it)."""
     dx, dy, dz = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], p[j, 2] - p[i, 2]
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     safe = max(d, 1e-12)
@@ -296,7 +325,8 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, killer,
         area[t], omega_i[t], omega_j[t], lens[t] = 0.0, 0.0, 0.0, 0.0
         h_i[t], h_j[t], dist[t] = c, d - c, d
     if rho2 <= 0.0:
-        return -1                                  # one sphere holds the other: no face
+        _hidden_by(hide, -1)
+        return                                     # one sphere holds the other: no face
     rho = math.sqrt(rho2)
     # the plane's basis, as walls.planes.plane_basis
     hx, hy, hz = (1.0, 0.0, 0.0) if abs(nx) < 0.9 else (0.0, 1.0, 0.0)
@@ -305,11 +335,23 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, killer,
     ux, uy, uz = ux / un, uy / un, uz / un
     vx, vy, vz = ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux
     scale = r[i] + r[j]
-    if killer >= 0:                                # the bubble that hid the wall last time
-        g1, g2, s = _line(p, r, i, killer, c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
-        gn = math.sqrt(g1 * g1 + g2 * g2)
-        if (s < 0.0) if gn < 1e-12 * scale else (s / gn <= -rho):
-            return killer
+    tol = slack * scale
+    if hide[0] >= 0:                               # the bubbles that hid the wall last time
+        w = 0
+        for h in range(len(hide)):
+            k = hide[h]
+            if k < 0:
+                break
+            g1, g2, s = _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
+            gn = math.sqrt(g1 * g1 + g2 * g2)
+            if (s < 0.0) if gn < 1e-12 * scale else (s / gn <= -rho):
+                _hidden_by(hide, k)
+                return
+            if gn >= 1e-12 * scale and s / gn < rho:
+                _insert(gx, gy, S, ids, w, g1, g2, s / gn, gn, k)
+                w += 1
+        if w > 1 and _meets(gx, gy, S, w, rho, tol, yx, yy) > 0:
+            return                                 # still nothing left of it between them
     # the third bubbles: row j's members that row i holds (marked with i, once for the
     # run of pairs of one i: the pairs come sorted by i); in order of k, as a merge
     if stamped[0] != i:
@@ -325,22 +367,24 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, killer,
         gn = math.sqrt(g1 * g1 + g2 * g2)
         if gn < 1e-12 * scale:                     # k on the line through i and j
             if s < 0.0:
-                return k
+                _hidden_by(hide, k)
+                return
             continue
         dd = s / gn
         if dd <= -rho:                             # this half-plane misses the disk: hidden
-            return k
+            _hidden_by(hide, k)
+            return
         if dd < rho:
-            # sorted deepest cut first (insertion: few lines, and stable)
-            at = w
-            while at > 0 and S[at - 1] > dd:
-                gx[at], gy[at], S[at] = gx[at - 1], gy[at - 1], S[at - 1]
-                at -= 1
-            gx[at], gy[at], S[at] = g1 / gn, g2 / gn, dd
+            _insert(gx, gy, S, ids, w, g1, g2, dd, gn, k)
             w += 1
-    tol = slack * scale
-    if w > 0 and not _meets(gx, gy, S, w, rho, tol, yx, yy):
-        return -1
+    _hidden_by(hide, -1)
+    if w > 0:
+        empty = _meets(gx, gy, S, w, rho, tol, yx, yy)
+        if empty > 0:                              # the deepest `empty` lines leave nothing
+            if empty <= len(hide):
+                for h in range(empty):
+                    hide[h] = ids[h]
+            return
     w = _prune(gx, gy, S, w, rho, tol, px, py, qx, qy)    # the lines that bound the face
     arc = _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order)
     covered = 0.5 * rho2 * arc
@@ -354,7 +398,6 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, killer,
         omega_j[t] = _solid_angle(S, lo, hi, w, arc, d - c, r[j])
         kappa = abs(r[i] - r[j]) / (r[i] * r[j])
         lens[t] = _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights)
-    return -1
 
 
 def overlap_graph(i: np.ndarray, j: np.ndarray, n: int):
