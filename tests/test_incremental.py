@@ -214,3 +214,21 @@ def test_a_foam_moved_as_a_whole_decides_no_wall_again(settling_foam):
     bent[0] += 0.01 * r.min()
     finder.springs(bent, alive)
     assert finder.visibility_evaluations == decided + 1
+
+
+def test_sorted_keys_are_matched_as_searchsorted_matches_them():
+    """walls/kernels.match_sorted (the finder's one-pass match of its old and new pairs)
+    against numpy's searchsorted, on random sorted keys with some kept, some new, some
+    gone, and on empty sides."""
+    from foamcli.walls.kernels import match_sorted
+    rng = np.random.default_rng(11)
+    for old_n, new_n in ((0, 5), (5, 0), (1000, 1200), (3000, 800)):
+        old = np.unique(rng.integers(0, 4000, old_n)).astype(np.int64)
+        new = np.unique(np.concatenate([rng.choice(old, len(old) // 2, replace=False) if len(old) else [],
+                                        rng.integers(0, 4000, new_n)])).astype(np.int64)
+        at, gone = match_sorted(old, new)
+        pos = np.minimum(np.searchsorted(old, new), max(len(old) - 1, 0))
+        found = old[pos] == new if len(old) else np.zeros(len(new), bool)
+        np.testing.assert_array_equal(at, np.where(found, pos, -1))
+        np.testing.assert_array_equal(gone, ~np.isin(old, new))
+        assert found.any() == (len(old) > 0 and len(new) > 0)

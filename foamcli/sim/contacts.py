@@ -20,7 +20,7 @@ import scipy.sparse as sp
 from ..parallel import threads
 from ..walls.cells import Cells, FaceGeometry, cells, curvature
 from ..walls.faces import FACE_RAMP, VISIBILITY_SLACK
-from ..walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders, overlap_graph
+from ..walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, match_sorted, no_hiders, overlap_graph
 from .neighbours import NeighbourList, _squared_distances
 from .rigid import fit_rigid
 from .springs import SpringSet
@@ -113,16 +113,19 @@ class ContactFinder:
             if key is old_key or np.array_equal(key, old_key):
                 weight, new = old_weight, np.zeros(len(key), bool)
             else:
-                at = np.minimum(np.searchsorted(old_key, key), len(old_key) - 1)
-                found = old_key[at] == key if len(old_key) else np.zeros(len(key), bool)
-                weight = np.where(found, old_weight[at] if len(old_key) else 0.0, 1.0)
+                at, vanished = match_sorted(old_key, key)      # both sorted: one pass
+                found = at >= 0
+                at = np.maximum(at, 0)                         # the new ones: decided below
+                weight = np.where(found, old_weight[at], 1.0) if len(old_key) else np.ones(len(key))
                 if geometry is not None:
                     geometry = geometry.take(at) if len(old_key) else FaceGeometry.empty(len(key))
+                if self._hiders is not None and self._hiders_of is old_key and len(old_key):
+                    self._hiders = self._hiders[at]            # carried with the same match
+                    self._hiders[~found] = -1
+                    self._hiders_of = key
                 new = ~found
                 self._revision += 1
-                # both sorted: the old pairs not found among the new ones
-                back = np.minimum(np.searchsorted(key, old_key), len(key) - 1)
-                gone = old_key[key[back] != old_key] if len(key) else old_key
+                gone = old_key[vanished]
                 for ends in (i[new], j[new], gone // n, gone % n):
                     dirty[ends] = True
             if dirty.any():

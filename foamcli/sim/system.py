@@ -52,7 +52,7 @@ class BlockAssembler:
         m = len(i)
         rows = np.concatenate([np.arange(n), i, j])
         cols = np.concatenate([np.arange(n), j, i])
-        order = np.lexsort((cols, rows))
+        order = np.argsort(rows.astype(np.int64) * n + cols, kind="stable")   # by (row, col)
         where = np.empty_like(order)
         where[order] = np.arange(len(order))          # block k of [diag, off, off] goes there
         indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))])

@@ -425,3 +425,30 @@ def _overlap_graph(i, j, n):
         indices[fill[i[q]]] = j[q]
         fill[i[q]] += 1
     return indptr, indices
+
+
+def match_sorted(old: np.ndarray, new: np.ndarray):
+    """Two sorted int64 key arrays matched in one pass: (at (len(new),) int64, each new
+    key's index among the old ones, -1 where it is new; gone (len(old),) bool, the old
+    keys not among the new ones)."""
+    at = np.empty(len(new), np.int64)
+    gone = np.zeros(len(old), np.bool_)
+    _match_sorted(np.asarray(old, np.int64), np.asarray(new, np.int64), at, gone)
+    return at, gone
+
+
+@nb.njit(cache=True)
+def _match_sorted(old, new, at, gone):
+    a = 0
+    for b in range(len(new)):
+        while a < len(old) and old[a] < new[b]:
+            gone[a] = True
+            a += 1
+        if a < len(old) and old[a] == new[b]:
+            at[b] = a
+            a += 1
+        else:
+            at[b] = -1
+    while a < len(old):
+        gone[a] = True
+        a += 1
