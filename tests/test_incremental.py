@@ -130,7 +130,8 @@ def test_the_compiled_face_kernel_is_the_numpy_reference(case, settling_foam):
     relative; on one thread and on two, bit for bit."""
     import numba
     from foamcli.walls.faces import FACE_RAMP, VISIBILITY_SLACK
-    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders, overlap_graph
+    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders
+    from foamcli.walls.pairs import overlap_graph
     from foamcli.sim.neighbours import NeighbourList
     if KERNEL_CASES[case] is None:
         r, frames = settling_foam
@@ -165,7 +166,8 @@ def test_the_kernel_s_cached_hiders_change_no_decision(settling_foam):
     up to HIDERS that hide it together): deciding again with the hiders of a decision at
     other positions gives what deciding afresh gives, weights and geometry alike."""
     from foamcli.walls.faces import FACE_RAMP, VISIBILITY_SLACK
-    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders, overlap_graph
+    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders
+    from foamcli.walls.pairs import overlap_graph
     from foamcli.sim.neighbours import NeighbourList
     r, frames = settling_foam
     i, j = NeighbourList(r).overlapping(frames[-1], np.ones(len(r), bool))
@@ -220,7 +222,7 @@ def test_sorted_keys_are_matched_as_searchsorted_matches_them():
     """walls/kernels.match_sorted (the finder's one-pass match of its old and new pairs)
     against numpy's searchsorted, on random sorted keys with some kept, some new, some
     gone, and on empty sides."""
-    from foamcli.walls.kernels import match_sorted
+    from foamcli.walls.pairs import match_sorted
     rng = np.random.default_rng(11)
     for old_n, new_n in ((0, 5), (5, 0), (1000, 1200), (3000, 800)):
         old = np.unique(rng.integers(0, 4000, old_n)).astype(np.int64)

@@ -17,10 +17,9 @@ import dataclasses
 import numpy as np
 import scipy.sparse as sp
 
-from ..parallel import threads
 from ..walls.cells import Cells, FaceGeometry, cells, curvature
-from ..walls.faces import FACE_RAMP, VISIBILITY_SLACK
-from ..walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, match_sorted, no_hiders, overlap_graph
+from ..walls.kernels import decide, no_hiders
+from ..walls.pairs import match_sorted, overlap_graph
 from .neighbours import NeighbourList, _squared_distances
 from .rigid import fit_rigid
 from .springs import SpringSet
@@ -101,7 +100,9 @@ class ContactFinder:
         geometry = self._geometry
         if self._vis_pairs is None:
             self._vis_p, self._vis_r = p.copy(), r.copy()
-            weight, geometry = self._decide(p, self._vis_r, i, j, key, np.arange(len(i)))
+            weight = np.empty(len(i))
+            geometry = FaceGeometry.empty(len(i)) if self.with_geometry else None
+            self._decide(p, self._vis_r, i, j, key, np.arange(len(i)), weight, geometry)
             self.visibility_evaluations += 1
             self._revision += 1
         else:
@@ -119,6 +120,7 @@ class ContactFinder:
                 weight = np.where(found, old_weight[at], 1.0) if len(old_key) else np.ones(len(key))
                 if geometry is not None:
                     geometry = geometry.take(at) if len(old_key) else FaceGeometry.empty(len(key))
+                    self._geometry = geometry                  # the old copy can go now
                 if self._hiders is not None and self._hiders_of is old_key and len(old_key):
                     self._hiders = self._hiders[at]            # carried with the same match
                     self._hiders[~found] = -1
@@ -138,10 +140,8 @@ class ContactFinder:
                 near = rows @ dirty.astype(np.int8) > 0
                 need = np.flatnonzero(dirty[i] | dirty[j] | (near[i] & near[j]) | new)
                 if len(need):
-                    weight = weight.copy()
-                    weight[need], fresh = self._decide(self._vis_p, self._vis_r, i, j, key, need)
-                    if geometry is not None:
-                        geometry.put(need, fresh)
+                    weight = weight.copy()                     # the spring set holds the old
+                    self._decide(self._vis_p, self._vis_r, i, j, key, need, weight, geometry)
                     self.visibility_evaluations += 1
         if self._springs_of is None or key is not self._vis_pairs:
             self._springs_of = SpringSet(r, i, j, weight)
@@ -189,21 +189,13 @@ class ContactFinder:
             self._graph = (key, *overlap_graph(i, j, len(self.r)))
         return self._graph
 
-    def _decide(self, p, r, i, j, key, subset):
-        """(face weights, FaceGeometry or None) of pairs ``subset`` at positions p and
-        radii r (walls/kernels.py)."""
+    def _decide(self, p, r, i, j, key, subset, weight, geometry) -> None:
+        """The face weights (m,) and FaceGeometry (or None) of pairs ``subset`` at positions
+        p and radii r, into ``weight`` and ``geometry`` in place (walls/kernels.py)."""
         _, indptr, indices = self._graph_of(key, i, j)
-        m = len(subset)
-        weight = np.empty(m)
-        geo = FaceGeometry.empty(m) if self.with_geometry else None
-        fields = ([geo.area, geo.h_i, geo.h_j, geo.omega_i, geo.omega_j, geo.lens, geo.d]
-                  if geo is not None else [np.empty(0)] * 7)
         if self._hiders is None or len(self._hiders) != len(key) or self._hiders_of is not key:
             self._hiders = self._carry_hiders(key)
-        decide_faces(p, r, i, j, np.asarray(subset, np.int64), indptr, indices, VISIBILITY_SLACK,
-                     FACE_RAMP, geo is not None, self._hiders, weight, *fields, LENS_NODES,
-                     LENS_WEIGHTS, 4 * threads())
-        return weight, geo
+        decide(p, r, i, j, indptr, indices, subset, self._hiders, weight, geometry)
 
     def _carry_hiders(self, key):
         """The hiders (walls/kernels.decide_faces) of the last pairs carried to pairs

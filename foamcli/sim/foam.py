@@ -86,15 +86,19 @@ def inflate(p: np.ndarray, r: np.ndarray):
     hold a fraction of their air; started like that, the sphere radii would leap and the
     springs throw the foam apart. The scaled foam holds its air on the whole; the solver
     then finds each bubble's own radius."""
-    from .contacts import ContactFinder
+    from ..walls.cells import FaceGeometry, cells
+    from ..walls.kernels import decide, no_hiders
+    from ..walls.pairs import overlap_graph
+    from .neighbours import NeighbourList
     if len(r) < 2:
         return p, r
-    # the cells at the free radii, decided by the finder's compiled kernel (the numpy
+    # the cells at the free radii, decided by the compiled face kernel (the numpy
     # reference of walls/faces.py holds every candidate's lines at once: 24 kB a bubble)
     alive = np.ones(len(r), bool)
-    finder = ContactFinder(r, with_geometry=True)
-    finder.springs(p, alive)
-    held = float(finder.cells(r, alive).volume.sum())
+    i, j = NeighbourList(r).overlapping(p, alive)
+    geometry, weight = FaceGeometry.empty(len(i)), np.empty(len(i))
+    decide(p, r, i, j, *overlap_graph(i, j, len(r)), np.arange(len(i)), no_hiders(len(i)), weight, geometry)
+    held = float(cells(r, alive, i, j, geometry).volume.sum())
     beta = float(np.cbrt(np.sum(4.0 / 3.0 * np.pi * r ** 3) / held)) if held > 0 else 1.0
     centre = p.mean(axis=0)
     return centre + (p - centre) * beta, r * beta

@@ -15,8 +15,10 @@ That pressure holds for a bubble with a free surface; a cell enclosed by others 
 free sphere, and its sphere radius (a weight of the power diagram) says nothing of its
 pressure. So a wall curves in full between bubbles that both show a good share of free
 surface, and fades to flat as either's free share falls below FREE_SHARE (wall_curving):
-the cube Bubble Show's enclosed centre has flat walls, which put its faces within 0.5% of
-Surface Evolver's (whose centre, at a higher pressure, bulges slightly outwards).
+the cube Bubble Show's enclosed centre has flat walls, which put the middle of its faces
+~7% nearer its centre than Surface Evolver's (whose centre, at a higher pressure, bulges
+outwards: walls of radius 3.09 free radii, the curvature that turns the cube's 90° edges
+into Plateau's 120°; tests/test_volume.py).
 
 Derivatives, in the power weights w = R² (the walls depend on the differences of w only):
 

@@ -15,6 +15,9 @@ import math
 import numba as nb
 import numpy as np
 
+from ..parallel import threads
+from .faces import FACE_RAMP, VISIBILITY_SLACK
+
 LENS_NODES, LENS_WEIGHTS = np.polynomial.legendre.leggauss(8)   # Gauss-Legendre, 8 points
 HIDERS = 4                   # bubbles kept per pair that together hid its wall (_meets' first round)
 
@@ -22,6 +25,18 @@ HIDERS = 4                   # bubbles kept per pair that together hid its wall 
 def no_hiders(m: int) -> np.ndarray:
     """(m, HIDERS) int32 of -1: pairs that nothing is known to hide (decide_faces)."""
     return np.full((m, HIDERS), -1, np.int32)
+
+
+def decide(p, r, i, j, indptr, indices, subset, hiders, weight, geometry=None) -> None:
+    """decide_faces for the pairs ``subset`` of (i, j), at positions p (n, 3) and radii r
+    (n,), into ``weight`` (m,) and ``geometry`` (cells.FaceGeometry of m, or None) in
+    place; the overlap graph's rows indptr, indices; ``hiders`` (m, HIDERS) tried first
+    and updated."""
+    fields = ([geometry.area, geometry.h_i, geometry.h_j, geometry.omega_i, geometry.omega_j,
+               geometry.lens, geometry.d] if geometry is not None else [np.empty(0)] * 7)
+    decide_faces(p, r, i, j, np.asarray(subset, np.int64), indptr, indices, VISIBILITY_SLACK,
+                 FACE_RAMP, geometry is not None, hiders, weight, *fields, LENS_NODES,
+                 LENS_WEIGHTS, 4 * threads())
 
 
 @nb.njit(cache=True, inline="always")
@@ -233,7 +248,8 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
                  weight, area, h_i, h_j, omega_i, omega_j, lens, dist, nodes, weights, parts):
     """For the pairs ``subset`` of (pi, pj): face weights (faces.face_weights) into
     ``weight`` and, with ``geometry``, their FaceGeometry fields (cells.py) into area, h_i,
-    h_j, omega_i, omega_j, lens, dist (all indexed like subset). Third bubbles come from
+    h_j, omega_i, omega_j, lens, dist (all indexed like the pairs: the others are left as
+    they are). Third bubbles come from
     the overlap graph (indptr, indices: CSR, sorted rows). ``hiders`` (m, HIDERS),
     indexed like the pairs: the bubbles that hid each pair's wall when it was last
     decided (-1 padded: none), tried first, and updated: most overlapping pairs are
@@ -269,7 +285,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         for t in range(first, last):
             q = subset[t]
             _decide_one(p, r, pi[q], pj[q], indptr, indices, slack, face_ramp, geometry,
-                        hiders[q], t, weight, area, h_i, h_j, omega_i, omega_j, lens, dist,
+                        hiders[q], q, weight, area, h_i, h_j, omega_i, omega_j, lens, dist,
                         gx, gy, S, ids, lo, hi, yx, yy, starts, ends, order, px, py, qx, qy,
                         mark, stamped, nodes, weights)
 
@@ -305,13 +321,14 @@ def _insert(gx, gy, S, ids, w, g1, g2, dd, gn, k):
 
 
 @nb.njit(cache=True)
-def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, t, weight,
+def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, q, weight,
                 area, h_i, h_j, omega_i, omega_j, lens, dist, gx, gy, S, ids, lo, hi, yx, yy,
                 starts, ends, order, px, py, qx, qy, mark, stamped, nodes, weights):
-    """decide_faces for the pair (i, j), into row t. ``hide`` (HIDERS,): the bubbles that
-    hid the wall when it was last decided (-1 padded), tried first, and rewritten: one
-    bubble whose half-plane misses the disk, or up to HIDERS whose half-planes leave
-    nothing of it together (all -1: the wall is visible, or nothing hid it)."""
+    """decide_faces for the pair (i, j), pair q of the arrays. ``hide`` (HIDERS,): the
+    bubbles that hid the wall when it was last decided (-1 padded), tried first, and
+    rewritten: one bubble whose half-plane misses the disk, or up to HIDERS whose
+    half-planes leave nothing of it together (all -1: the wall is visible, or nothing hid
+    it)."""
     dx, dy, dz = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], p[j, 2] - p[i, 2]
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     safe = max(d, 1e-12)
@@ -320,10 +337,10 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, t
         nx, ny, nz = 1.0, 0.0, 0.0
     c = (r[i] * r[i] - r[j] * r[j] + d * d) / (2.0 * safe)
     rho2 = r[i] * r[i] - c * c
-    weight[t] = 0.0
+    weight[q] = 0.0
     if geometry:
-        area[t], omega_i[t], omega_j[t], lens[t] = 0.0, 0.0, 0.0, 0.0
-        h_i[t], h_j[t], dist[t] = c, d - c, d
+        area[q], omega_i[q], omega_j[q], lens[q] = 0.0, 0.0, 0.0, 0.0
+        h_i[q], h_j[q], dist[q] = c, d - c, d
     if rho2 <= 0.0:
         _hidden_by(hide, -1)
         return                                     # one sphere holds the other: no face
@@ -391,64 +408,10 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, t
     for l in range(w):
         covered += 0.5 * S[l] * (hi[l] - lo[l])
     share = min(max(covered / (math.pi * rho2), 0.0), 1.0)
-    weight[t] = _smoothstep(share * rho2 / (face_ramp * min(r[i], r[j]) ** 2))
+    weight[q] = _smoothstep(share * rho2 / (face_ramp * min(r[i], r[j]) ** 2))
     if geometry:
-        area[t] = share * math.pi * rho2
-        omega_i[t] = _solid_angle(S, lo, hi, w, arc, c, r[i])
-        omega_j[t] = _solid_angle(S, lo, hi, w, arc, d - c, r[j])
+        area[q] = share * math.pi * rho2
+        omega_i[q] = _solid_angle(S, lo, hi, w, arc, c, r[i])
+        omega_j[q] = _solid_angle(S, lo, hi, w, arc, d - c, r[j])
         kappa = abs(r[i] - r[j]) / (r[i] * r[j])
-        lens[t] = _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights)
-
-
-def overlap_graph(i: np.ndarray, j: np.ndarray, n: int):
-    """The CSR rows (indptr (n+1,), indices) of the graph of pairs (i, j) (sorted by
-    (i, j), as the finder keeps them), each row sorted."""
-    return _overlap_graph(np.asarray(i, np.int64), np.asarray(j, np.int64), n)
-
-
-@nb.njit(cache=True)
-def _overlap_graph(i, j, n):
-    # pairs sorted by (i, j): row b holds first the pairs (a, b) with a < b in order of a
-    # (the pairs as j), then the pairs (b, c) in order of c (as i): a counting sort
-    indptr = np.zeros(n + 1, np.int64)
-    for q in range(len(i)):
-        indptr[i[q] + 1] += 1
-        indptr[j[q] + 1] += 1
-    for b in range(n):
-        indptr[b + 1] += indptr[b]
-    fill = indptr[:-1].copy()
-    indices = np.empty(2 * len(i), np.int64)
-    for q in range(len(i)):              # as j: in order of i, so a row's smaller ones first
-        indices[fill[j[q]]] = i[q]
-        fill[j[q]] += 1
-    for q in range(len(i)):              # as i: in order of j
-        indices[fill[i[q]]] = j[q]
-        fill[i[q]] += 1
-    return indptr, indices
-
-
-def match_sorted(old: np.ndarray, new: np.ndarray):
-    """Two sorted int64 key arrays matched in one pass: (at (len(new),) int64, each new
-    key's index among the old ones, -1 where it is new; gone (len(old),) bool, the old
-    keys not among the new ones)."""
-    at = np.empty(len(new), np.int64)
-    gone = np.zeros(len(old), np.bool_)
-    _match_sorted(np.asarray(old, np.int64), np.asarray(new, np.int64), at, gone)
-    return at, gone
-
-
-@nb.njit(cache=True)
-def _match_sorted(old, new, at, gone):
-    a = 0
-    for b in range(len(new)):
-        while a < len(old) and old[a] < new[b]:
-            gone[a] = True
-            a += 1
-        if a < len(old) and old[a] == new[b]:
-            at[b] = a
-            a += 1
-        else:
-            at[b] = -1
-    while a < len(old):
-        gone[a] = True
-        a += 1
+        lens[q] = _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights)
