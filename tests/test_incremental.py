@@ -234,3 +234,21 @@ def test_sorted_keys_are_matched_as_searchsorted_matches_them():
         np.testing.assert_array_equal(at, np.where(found, pos, -1))
         np.testing.assert_array_equal(gone, ~np.isin(old, new))
         assert found.any() == (len(old) > 0 and len(new) > 0)
+
+
+def test_the_overlap_graph_rows_are_the_sorted_neighbours(settling_foam):
+    """walls/pairs.overlap_graph (the kernel's third bubbles) against scipy's adjacency of
+    the same pairs: every row the bubble's overlapping neighbours, in increasing order."""
+    import scipy.sparse as sp
+    from foamcli.sim.neighbours import NeighbourList
+    from foamcli.walls.pairs import overlap_graph
+    r, frames = settling_foam
+    n = len(r)
+    i, j = NeighbourList(r).overlapping(frames[-1], np.ones(n, bool))
+    indptr, indices = overlap_graph(i, j, n)
+    ref = sp.coo_matrix((np.ones(2 * len(i)), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                        shape=(n, n)).tocsr()
+    ref.sort_indices()
+    np.testing.assert_array_equal(indptr, ref.indptr)
+    np.testing.assert_array_equal(indices, ref.indices)
+    assert len(i) > n                                  # a foam, not a few scattered pairs
