@@ -72,10 +72,12 @@ camera: {{position: [{cam}, {camy}, {cam}], target: [0, 0, 0], fov: 40}}
 """
 
 
-def bench_scene(n: int):
-    """(scene, model) of the bench foam of n bubbles, the camera framing it."""
+def bench_scene(n: int, extra: str = ""):
+    """(scene, model) of the bench foam of n bubbles, the camera framing it; ``extra``:
+    YAML lines added to the scene."""
     extent = 0.04 * max(n, 1) ** (1 / 3)
-    scene = load_scene_text(FOAM_SCENE.format(n=n, cam=2.2 * extent + 0.1, camy=1.2 * extent + 0.05))
+    scene = load_scene_text(FOAM_SCENE.format(n=n, cam=2.2 * extent + 0.1, camy=1.2 * extent + 0.05)
+                            + extra)
     return scene, build_model(scene)
 
 
@@ -207,10 +209,7 @@ def volume_cost(n: int, quick: bool, preserved: dict) -> dict:
     (the thesis: grown, not spread, no volume solve), its phases timed the same way, and
     the default's step against it, moving and settled (1.3: the default's steps take 30%
     longer)."""
-    extent = 0.04 * max(n, 1) ** (1 / 3)
-    text = FOAM_SCENE.format(n=n, cam=2.2 * extent + 0.1, camy=1.2 * extent + 0.05)
-    free, _ = time_phases(build_model(load_scene_text(text + "simulation: {volume: free-radius}\n")),
-                          quick, n)
+    free, _ = time_phases(bench_scene(n, "simulation: {volume: free-radius}\n")[1], quick, n)
     out = {"free_radius": free}
     for phase in ("moving", "settled"):
         if preserved.get(phase, {}).get("steps") and free.get(phase, {}).get("steps"):

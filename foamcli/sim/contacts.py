@@ -204,9 +204,9 @@ class ContactFinder:
         self._hiders_of = key
         if old is None or old_key is None or not len(old_key):
             return no_hiders(len(key))
-        at = np.minimum(np.searchsorted(old_key, key), len(old_key) - 1)
-        carried = old[at]
-        carried[old_key[at] != key] = -1
+        at, _ = match_sorted(old_key, key)
+        carried = old[np.maximum(at, 0)]
+        carried[at < 0] = -1
         return carried
 
     def cells(self, radii: np.ndarray, alive: np.ndarray, p: np.ndarray | None = None,
