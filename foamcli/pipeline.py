@@ -59,7 +59,7 @@ class FrameState:
     alive: np.ndarray            # (n,) bool
     pairs: tuple | None          # (i, j): the bubbles that share a wall (None: not asked for)
     extent: float                # scene_extent at the start: fixes near and far planes
-    curvature: np.ndarray | None = None   # (m,) each wall's curvature, 1/m (None: flat)
+    caps: np.ndarray | None = None        # (m, 2) each wall's cap (Cells.caps; None: flat)
     smoke: tuple | None = None   # (density (n,) 1/m, colour (n, 3)) of the smoke; None: default
     films: np.ndarray | None = None   # (n,) film thickness, nm (NaN or None: the default)
 
@@ -161,7 +161,7 @@ def scene_extent(p: np.ndarray, radii: np.ndarray, target) -> float:
 
 def frame_states(job: RenderJob, frames: list[int], walls: bool = True) -> Iterator[FrameState]:
     """Each frame's FrameState, in order: simulated, or read from the job's trajectory.
-    ``walls=False``: positions and radii only (``pairs`` and ``curvature`` None)."""
+    ``walls=False``: positions and radii only (``pairs`` and ``caps`` None)."""
     if job.trajectory is not None:
         yield from _trajectory_frames(job.trajectory, frames, job.fps,
                                       job.scene.data["camera"]["target"], walls)
@@ -186,14 +186,14 @@ def _simulated_frames(scene: Scene, frames: list[int], fps: float, walls: bool =
         while k < len(frames) and steps[k] == state.step:
             # the springs at this state: the step from it reuses the decision
             radii = solver.radii(state)
-            pairs = curvature = None
+            pairs = caps = None
             if walls:
                 i, j, _ = solver.finder.springs(state.p, state.alive, radii)
                 pairs = (i, j)
-                curvature = (solver.finder.wall_curvatures(radii, state.alive, i, j)
+                caps = (solver.finder.wall_caps(radii, state.alive, i, j)
                              if solver.volumes is not None else None)
             yield FrameState(frames[k], frame_time(frames[k], fps), state.p, radii,
-                             model.smoky, state.alive, pairs, extent, curvature, smoke, films)
+                             model.smoky, state.alive, pairs, extent, caps, smoke, films)
             k += 1
         if k == len(frames):
             return
@@ -215,7 +215,7 @@ def _trajectory_frames(tr, frames: list[int], fps: float, target, walls: bool = 
             continue
         i, j, _ = finder.springs(tr.positions[k], alive, radii)
         yield FrameState(f, frame_time(f, fps), tr.positions[k], radii, tr.smoky, alive, (i, j),
-                         extent, finder.wall_curvatures(radii, alive, i, j) if curved else None,
+                         extent, finder.wall_caps(radii, alive, i, j) if curved else None,
                          smoke, films)
 
 
@@ -321,13 +321,13 @@ class _Drawing:
                                  environment=environment,
                                  smoke=bool(first.smoky.any()), walls=len(first.radii) > 1,
                                  wireframe=ren["wireframe"], surfaces=ren["surfaces"],
-                                 curved=first.curvature is not None,
+                                 curved=first.caps is not None,
                                  film=ren["film"] if ren["film"]["interference"] else None,
                                  liquid_fraction=ren["liquid_fraction"])
 
     def __call__(self, frame: FrameState) -> np.ndarray:
         from .walls.frame import frame_walls
-        walls = frame_walls(frame.p, frame.radii, frame.smoky, *frame.pairs, frame.curvature,
+        walls = frame_walls(frame.p, frame.radii, frame.smoky, *frame.pairs, frame.caps,
                             smoke_medium=self.renderer.surfaces == "exact")
         return self.renderer.draw(frame.p, frame.radii, frame.smoky, frame.alive, walls,
                                   self.camera, frame.t, frame.extent, smoke=frame.smoke,

@@ -80,7 +80,7 @@ vec4 surface(float th, int hit, bool facing, vec3 d, float coverage, out vec3 x)
 #ifdef CURVED
         vec3 c; float rw;
         float kappa = wall_info(hit).y;
-        if (wall_sphere(wall_plane(hit), kappa, v_center, v_radius, c, rw))
+        if (wall_sphere(hit, v_center, c, rw))
             n_out = (kappa < 0.0 ? 1.0 : -1.0) * (x - c) / rw;   // outward from the cell
 #endif
 #ifndef ID_PASS
@@ -174,7 +174,7 @@ void main() {
 #ifdef CURVED
         vec3 c; float rw;
         float kappa = wall_info(t).y;
-        if (kappa < 0.0 && wall_sphere(w, kappa, v_center, v_radius, c, rw)) {
+        if (kappa < 0.0 && wall_sphere(t, v_center, c, rw)) {
             // bulging away: the cell lies inside the wall's sphere
             vec3 oc_w = u_eye - c;
             float bw = dot(oc_w, d);
@@ -200,7 +200,7 @@ void main() {
     for (int t = first; t < first + count && t0 <= t1; ++t) {
         vec3 c; float rw;
         float kappa = wall_info(t).y;
-        if (kappa <= 0.0 || !wall_sphere(wall_plane(t), kappa, v_center, v_radius, c, rw)) continue;
+        if (kappa <= 0.0 || !wall_sphere(t, v_center, c, rw)) continue;
         vec3 oc_w = u_eye - c;
         float bw = dot(oc_w, d);
         float disc = bw * bw - (dot(oc_w, oc_w) - rw * rw);

@@ -31,15 +31,16 @@ def shape_error(kind: str, normals: np.ndarray, distances: np.ndarray):
     return len(normals) - len(faces), worst, spread
 
 
-def monte_carlo_cells(p: np.ndarray, R: np.ndarray, samples: int, rng, curved: bool = True,
-                      flat_pairs=()):
+def monte_carlo_cells(p: np.ndarray, R: np.ndarray, samples: int, rng, caps=None):
     """Cell volumes (n,) and their standard errors by sampling points, independent of the
     exact formulas (walls/cells.py): a point belongs to the bubble of least power
-    |x - p|² - R² (flat walls: the power diagram cut by the spheres); with ``curved``, a
-    point of the larger bubble's side that lies inside the Laplace cap of a wall, over
-    that wall's face, goes to the smaller bubble. Each ball is sampled uniformly and a
-    point counts 1 / (the balls holding it), so that overlaps are not counted twice.
-    ``flat_pairs``: (i, j) whose wall stays flat however curved the others are."""
+    |x - p|² - R² (flat walls: the power diagram cut by the spheres); with ``caps``
+    ((i, j, kappa, rim2) for each curved wall: its curvature, > 0 bulging into j, and the
+    squared radius of the circle in its plane that its sphere passes through), a point of
+    the bubble it bulges into that lies inside the wall's sphere, over the wall's face,
+    goes to the other (and one of the other's between the plane and the sphere where it
+    dips below the plane, beyond the circle, to the first). Each ball is sampled uniformly and a point counts 1 / (the balls
+    holding it), so that overlaps are not counted twice."""
     n = len(R)
     vol = np.zeros(n)
     sq = np.zeros(n)
@@ -49,8 +50,8 @@ def monte_carlo_cells(p: np.ndarray, R: np.ndarray, samples: int, rng, curved: b
         x = p[b] + x * R[b] * rng.uniform(0.0, 1.0, (samples, 1)) ** (1.0 / 3.0)
         power = np.sum((x[:, None, :] - p[None]) ** 2, axis=2) - R[None] ** 2
         owner = np.argmin(power, axis=1)
-        if curved:
-            owner = _lens_owner(x, owner, p, R, power, {tuple(sorted(f)) for f in flat_pairs})
+        if caps is not None:
+            owner = _lens_owner(x, owner, p, R, caps)
         holders = np.sum(power <= 0.0, axis=1)
         weight = 4.0 / 3.0 * np.pi * R[b] ** 3 / samples / holders
         vol += np.bincount(owner, weight, n)
@@ -59,32 +60,35 @@ def monte_carlo_cells(p: np.ndarray, R: np.ndarray, samples: int, rng, curved: b
     return vol, np.sqrt(sq)
 
 
-def _lens_owner(x, owner, p, R, power, flat):
+def _lens_owner(x, owner, p, R, caps):
     """The owners after the curved walls take their lenses (see monte_carlo_cells)."""
     owner = owner.copy()
-    n = len(R)
-    for b in range(n):
-        for k in range(n):
-            if k == b or not R[k] < R[b] or (min(b, k), max(b, k)) in flat:
-                continue
-            d = np.linalg.norm(p[k] - p[b])
-            if d >= R[b] + R[k] or d <= R[b] - R[k]:
-                continue
-            nrm = (p[k] - p[b]) / d
-            c = (R[b] ** 2 - R[k] ** 2 + d * d) / (2 * d)
-            rho2 = R[b] ** 2 - c * c
-            centre = p[b] + c * nrm
-            kappa = (R[b] - R[k]) / (R[b] * R[k])
-            wall_r = 1.0 / kappa
-            wall_c = centre + nrm * np.sqrt(wall_r ** 2 - rho2)       # on the smaller side
-            mine = owner == b
+    for a, b, kappa, rim2 in caps:
+        a, b = int(a), int(b)
+        if kappa == 0.0:
+            continue
+        high, low = (a, b) if kappa > 0 else (b, a)       # the wall bulges into low
+        d = np.linalg.norm(p[high] - p[low])
+        nrm = (p[high] - p[low]) / d
+        c = (R[low] ** 2 - R[high] ** 2 + d * d) / (2 * d)
+        centre = p[low] + c * nrm
+        wall_r = 1.0 / abs(kappa)
+        wall_c = centre + nrm * np.sqrt(wall_r ** 2 - rim2)      # on the high side
+        depth = np.sqrt(wall_r ** 2 - rim2)
+        flips = []
+        for this, to in ((low, high), (high, low)):
+            mine = np.flatnonzero(owner == this)
             side = (x[mine] - centre) @ nrm
             inside = np.sum((x[mine] - wall_c) ** 2, axis=1) < wall_r ** 2
-            y = x[mine] - side[:, None] * nrm                          # onto the plane
+            y = x[mine] - side[:, None] * nrm                      # onto the plane
             py = np.sum((y[:, None, :] - p[None]) ** 2, axis=2) - R[None] ** 2
-            on_face = (py.min(axis=1) >= py[:, b] - 1e-15) & (np.sum((y - centre) ** 2, axis=1) <= rho2)
-            flip = np.flatnonzero(mine)[(side < 0) & inside & on_face]
-            owner[flip] = k
+            on_face = (py.min(axis=1) >= py[:, low] - 1e-15) & (py[:, low] <= 0.0)
+            # low's side, inside the sphere (the cap within its circle); high's side,
+            # outside it short of its centre (the sphere beyond the circle dips below)
+            moved = (side < 0) & inside if this == low else (side > 0) & ~inside & (side < depth)
+            flips.append((mine[moved & on_face], to))
+        for at, to in flips:
+            owner[at] = to
     return owner
 
 

@@ -68,7 +68,7 @@ def _bubble_frame(gl, film, t=0.0, alive=True):
     from foamcli.render.draw import Renderer
     p, radii = np.zeros((1, 3)), np.array([0.05])
     cam = {"position": [0.0, 0.02, 0.3], "target": [0, 0, 0], "up": [0, 1, 0], "fov": 30, "orbit": 0}
-    none = (np.zeros(2, int), np.zeros((0, 4), np.float32), np.zeros((0, 2), np.float32))
+    none = (np.zeros(2, int), np.zeros((0, 4), np.float32), np.zeros((0, 4), np.float32))
     r = Renderer(gl, 96, 96, samples=1, film=film)
     return r.draw(p, radii, np.zeros(1, bool), np.full(1, alive), none, cam, t, 0.2).astype(float)
 
@@ -112,7 +112,7 @@ def test_each_bubble_drains_from_its_own_thickness(gl, tmp_path):
     from foamcli.sim.trajectory import Trajectory
     p, radii = np.array([[0.0, 0.0, 0.0], [0.12, 0.0, 0.0]]), np.array([0.05, 0.05])
     cam = {"position": [0.06, 0.02, 0.35], "target": [0.06, 0, 0], "up": [0, 1, 0], "fov": 40, "orbit": 0}
-    none = (np.zeros(3, int), np.zeros((0, 4), np.float32), np.zeros((0, 2), np.float32))
+    none = (np.zeros(3, int), np.zeros((0, 4), np.float32), np.zeros((0, 4), np.float32))
     for surfaces in ("exact", "mesh"):
         r = Renderer(gl, 160, 80, samples=1, film=FILM, walls=False, surfaces=surfaces)
         frames = [r.draw(p, radii, np.zeros(2, bool), np.ones(2, bool), none, cam, 0.0, 0.3,

@@ -130,7 +130,7 @@ def test_the_compiled_face_kernel_is_the_numpy_reference(case, settling_foam):
     relative; on one thread and on two, bit for bit."""
     import numba
     from foamcli.walls.faces import FACE_RAMP, VISIBILITY_SLACK
-    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders
+    from foamcli.walls.kernels import FIELDS, LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders
     from foamcli.walls.pairs import overlap_graph
     from foamcli.sim.neighbours import NeighbourList
     if KERNEL_CASES[case] is None:
@@ -145,19 +145,20 @@ def test_the_compiled_face_kernel_is_the_numpy_reference(case, settling_foam):
     results = []
     for threads in (1, 2):
         numba.set_num_threads(threads)
-        out = [np.full(len(i), np.nan) for _ in range(8)]
+        out = [np.full(len(i), np.nan) for _ in range(1 + len(FIELDS))]
         decide_faces(p, r, i, j, np.arange(len(i)), indptr, indices, VISIBILITY_SLACK, FACE_RAMP,
                      True, no_hiders(len(i)), *out, LENS_NODES, LENS_WEIGHTS, 8)
         results.append(out)
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     for a, b in zip(*results):
         np.testing.assert_array_equal(a, b)
-    weight, area, h_i, h_j, omega_i, omega_j, lens, dist = results[0]
+    weight, *fields = results[0]
     ref_weight, geo = face_geometry(p, r, i, j)
     np.testing.assert_array_equal(weight > 0, face_weights(p, r, i, j) > 0)     # the decisions
-    for got, want in ((weight, ref_weight), (area, geo.area), (omega_i, geo.omega_i),
-                      (omega_j, geo.omega_j), (lens, geo.lens), (h_i, geo.h_i), (h_j, geo.h_j)):
-        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+    np.testing.assert_allclose(weight, ref_weight, rtol=1e-12, atol=1e-12)
+    for name, got in zip(FIELDS, fields):
+        want = getattr(geo, name)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max(), err_msg=name)
     assert 0 < np.count_nonzero(weight) < len(i) and 0 < np.count_nonzero((weight > 0) & (weight < 1))
 
 
@@ -166,7 +167,7 @@ def test_the_kernel_s_cached_hiders_change_no_decision(settling_foam):
     up to HIDERS that hide it together): deciding again with the hiders of a decision at
     other positions gives what deciding afresh gives, weights and geometry alike."""
     from foamcli.walls.faces import FACE_RAMP, VISIBILITY_SLACK
-    from foamcli.walls.kernels import LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders
+    from foamcli.walls.kernels import FIELDS, LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders
     from foamcli.walls.pairs import overlap_graph
     from foamcli.sim.neighbours import NeighbourList
     r, frames = settling_foam
@@ -174,7 +175,7 @@ def test_the_kernel_s_cached_hiders_change_no_decision(settling_foam):
     indptr, indices = overlap_graph(i, j, len(r))
 
     def decide(p, hiders):
-        out = [np.empty(len(i)) for _ in range(8)]
+        out = [np.empty(len(i)) for _ in range(1 + len(FIELDS))]
         decide_faces(p, r, i, j, np.arange(len(i)), indptr, indices, VISIBILITY_SLACK, FACE_RAMP,
                      True, hiders, *out, LENS_NODES, LENS_WEIGHTS, 8)
         return out

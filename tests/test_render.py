@@ -99,7 +99,7 @@ def test_no_fragment_lies_beyond_a_wall(gl, surfaces, wall_buffer):
         assert side.max() <= 1e-4 * radii[b]               # nothing beyond the wall
         assert (np.abs(side) < 1e-3 * radii[b]).sum() > 200  # and the flat wall itself is drawn
     # without the walls, bubble 0 would reach past the wall into bubble 1
-    no_walls = (np.array([0, 0, 0]), np.zeros((0, 4), np.float32), np.zeros((0, 2), np.float32))
+    no_walls = (np.array([0, 0, 0]), np.zeros((0, 4), np.float32), np.zeros((0, 4), np.float32))
     pos0, ids0 = renderer.id_buffer(p, radii, np.array([True, False]), no_walls, cam, 0.0, 0.1)
     n, delta = planes[0, :3], planes[0, 3]
     assert (pos0[ids0 == 0] @ n - delta).max() > 0.1 * r1
@@ -279,7 +279,7 @@ def test_every_feature_set_sets_exactly_the_uniforms_its_shaders_use(gl):
     alive, smoky = np.ones(3, bool), np.array([False, True, False])
     cam = {"position": [0.05, 0.1, 0.25], "target": [0.03, 0.02, 0], "up": [0, 1, 0], "fov": 45, "orbit": 0}
     shared = frame_walls(p, radii, smoky, *ContactFinder(radii).find(p, alive))
-    none = (np.zeros(4, int), np.zeros((0, 4), np.float32), np.zeros((0, 2), np.float32))
+    none = (np.zeros(4, int), np.zeros((0, 4), np.float32), np.zeros((0, 4), np.float32))
     env = resolve_environment("default")
     for surfaces, smoke, with_env, walls, buffer, wire, film in FEATURE_SETS:
         if buffer:

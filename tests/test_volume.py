@@ -11,9 +11,9 @@ import pytest
 
 from foamcli import simulate
 from foamcli.sim.contacts import ContactFinder
-from foamcli.sim.neighbours import NeighbourList
 from foamcli.walls.cells import cells, curvature
-from foamcli.walls.disk import boundary, face_fraction, lens_volume, solid_angle
+from foamcli.sim.neighbours import NeighbourList
+from foamcli.walls.disk import boundary, face_fraction, lens_volume, moments, solid_angle
 from foamcli.walls.faces import face_geometry
 from foamcli.walls.frame import frame_walls
 from conftest import ROOT, foamsim, scene
@@ -35,8 +35,8 @@ def random_cluster(n, seed, spread=0.05):
 
 # --- the exact cell, against independent estimates -------------------------------------
 def test_disk_kernels_match_a_polar_grid():
-    """Area share, solid angle and lens volume of disks cut by lines: the closed forms and
-    Green's theorem against a fine polar grid over the disk."""
+    """Area share, solid angle, lens volume and moments of disks cut by lines: the closed
+    forms and Green's theorem against a fine polar grid over the disk."""
     rng = np.random.default_rng(1)
     b, w = 6, 5
     ang = rng.uniform(0, 2 * np.pi, (b, w))
@@ -53,6 +53,7 @@ def test_disk_kernels_match_a_polar_grid():
     omega = solid_angle(edge, h, np.sqrt(rho ** 2 + h ** 2))
     lens = lens_volume(edge, rho, kappa)
     share = face_fraction(G, S, rho, 1e-9 * rho)
+    polar, quartic = moments(edge, rho)
     n = 1500
     for k in range(b):
         rr = (np.arange(n) + 0.5) / n * rho[k]
@@ -67,32 +68,54 @@ def test_disk_kernels_match_a_polar_grid():
         assert omega[k] == pytest.approx(np.sum(inside * h[k] / (Rg ** 2 + h[k] ** 2) ** 1.5 * dA),
                                          abs=2e-4 * abs(omega).max())
         assert lens[k] == pytest.approx(np.sum(inside * height * dA), rel=1e-3, abs=1e-12)
+        assert polar[k] == pytest.approx(np.sum(inside * Rg ** 2 * dA), rel=1e-3, abs=1e-9 * rho[k] ** 4)
+        assert quartic[k] == pytest.approx(np.sum(inside * Rg ** 4 * dA), rel=1e-3, abs=1e-9 * rho[k] ** 6)
     assert 0.0 < share.min() and share.max() == 1.0               # cut disks, and a whole one
+
+
+def test_an_enclosed_cube_cell_s_pressure_turns_its_edges_to_120_degrees():
+    """Seven unit bubbles 1.1 apart on the axes: the centre's cell is a cube of half-width
+    a = 0.55 inside its sphere, enclosed by six free bubbles (pressure 1/R = 1). Its
+    12 edges of 90° ask for the curvature κ = π / 12a of its faces (walls/cells.py,
+    pressures), within 1% of the sin 15° / a that turns each face by 15° at its edges,
+    and its caps pass through the circle of the face's area, A/π = 4a²/π."""
+    p = np.array([[0, 0, 0], [1.1, 0, 0], [-1.1, 0, 0], [0, 1.1, 0], [0, -1.1, 0],
+                  [0, 0, 1.1], [0, 0, -1.1]], float)
+    r = np.ones(7)
+    i, j = NeighbourList(r).overlapping(p, np.ones(7, bool))
+    _, geo = face_geometry(p, r, i, j)
+    got = cells(r, np.ones(7, bool), i, j, geo)
+    assert got.free_area[0] == 0.0 and np.all(got.free_area[1:] > 0.3 * 4 * np.pi)
+    np.testing.assert_allclose(got.pressure[1:], 1.0)
+    a = 0.55
+    assert got.pressure[0] - 1.0 == pytest.approx(np.pi / (12 * a), rel=1e-6)
+    assert np.pi / 12 == pytest.approx(np.sin(np.pi / 12), rel=0.012)
+    centre = (i == 0) & (geo.area > 0)
+    assert np.count_nonzero(centre) == 6
+    np.testing.assert_allclose(got.caps[centre, 0], np.pi / (12 * a), rtol=1e-6)   # bulging out
+    np.testing.assert_allclose(got.caps[centre, 1], 4 * a * a / np.pi, rtol=1e-9)
+    np.testing.assert_allclose(geo.area[centre], 4 * a * a, rtol=1e-9)
 
 
 @pytest.mark.parametrize("curved", [False, True], ids=["flat", "curved"])
 @pytest.mark.parametrize("seed", range(2))
-def test_cell_volumes_match_monte_carlo(seed, curved, monkeypatch):
+def test_cell_volumes_match_monte_carlo(seed, curved):
     """Every cell of a crowded cluster against a Monte Carlo estimate that knows only
-    which bubble a point belongs to (tests/shapes.py). Walls curve in full wherever both
-    bubbles show free sphere (FREE_SHARE made tiny); those of enclosed cells stay flat."""
-    from foamcli.walls import cells as cells_module
-    monkeypatch.setattr(cells_module, "FREE_SHARE", 1e-12)
+    which bubble a point belongs to (tests/shapes.py), its walls flat or the cells' caps
+    (free cells' Laplace caps, enclosed cells' from their pressures)."""
     p, r, i, j = random_cluster(12, seed)
     _, geo = face_geometry(p, r, i, j)
-    if not curved:
-        geo.lens[:] = 0.0
-    result = cells(r, np.ones(len(r), bool), i, j, geo)
+    result = cells(r, np.ones(len(r), bool), i, j, geo, curved=curved)
     got = result.volume
-    flat = list(zip(i[result.curving < 0.5], j[result.curving < 0.5]))
-    want, se = monte_carlo_cells(p, r, 100_000, np.random.default_rng(seed + 7), curved=curved,
-                                 flat_pairs=flat)
+    caps = np.c_[i, j, result.caps] if curved else None
+    want, se = monte_carlo_cells(p, r, 100_000, np.random.default_rng(seed + 7), caps)
     assert np.all(np.abs(got - want) <= 4.0 * se + 1e-12), np.c_[got, want, se]
     full = want > 0
     assert np.abs(got[full] / want[full] - 1.0).max() < 0.02
     assert got.min() < 0.6 * (4 / 3 * np.pi * r ** 3).max()      # the cells are really cut
     if curved:
-        assert np.abs(geo.lens).sum() > 0.005 * got.sum()         # and the lenses matter
+        flat = cells(r, np.ones(len(r), bool), i, j, geo, curved=False).volume
+        assert np.abs(got - flat).sum() > 0.005 * got.sum()      # and the lenses matter
 
 
 def test_free_areas_match_sampled_spheres():
@@ -118,9 +141,7 @@ def test_volume_jacobian_matches_finite_differences():
 
     def volumes(radii, lens):
         _, geo = face_geometry(p, radii, i, j)
-        if not lens:
-            geo.lens[:] = 0.0
-        return cells(radii, alive, i, j, geo)
+        return cells(radii, alive, i, j, geo, curved=lens)
     J = volumes(r, False).jacobian.toarray()
     w = r ** 2
     fd = np.zeros_like(J)
@@ -178,8 +199,8 @@ def test_unequal_double_is_surface_evolver_s_with_films_at_120_degrees_as_drawn(
     np.testing.assert_allclose(radii / R, [ev["spheres"]["1"]["radius"], ev["spheres"]["2"]["radius"]], rtol=5e-3)
     finder = ContactFinder(radii, with_geometry=True)
     i, j, _ = finder.springs(p, tr.alive[-1], radii)
-    kappa = finder.wall_curvatures(radii, tr.alive[-1], i, j)
-    _, _, infos = frame_walls(p, radii, np.zeros(2, bool), i, j, kappa)
+    caps = finder.wall_caps(radii, tr.alive[-1], i, j)
+    _, _, infos = frame_walls(p, radii, np.zeros(2, bool), i, j, caps)
     drawn = abs(infos[0, 1])
     assert drawn == pytest.approx(curvature(radii[0], radii[1]))          # the full Laplace cap
     assert 1.0 / drawn / R == pytest.approx(ev["walls"]["1-2"]["radius"], rel=0.01)
@@ -189,16 +210,11 @@ def test_unequal_double_is_surface_evolver_s_with_films_at_120_degrees_as_drawn(
     assert abs(flat[0] - 120.0) > 10.0
 
 
-CUBE_FACE_TOLERANCE = 0.08       # the issue asked for 3%; the model is 6.6% short (see below)
-
-
-def test_cube_show_centre_faces_near_surface_evolver_s():
-    """The cube Bubble Show's centre holds its air, its faces (the distance from the centre
-    to the middle of each face) within CUBE_FACE_TOLERANCE of Evolver's. Not the 3% the
-    issue asked for: Evolver's enclosed centre is at a higher pressure than its neighbours
-    (2.25 against 1.58) and its faces bulge out by ~0.06 radii; the model knows no pressure
-    for a cell without free surface, so its walls stay flat (walls/cells.py) and its faces
-    sit 6.6% nearer, at the flat cube's distance."""
+def test_cube_show_centre_faces_are_surface_evolver_s():
+    """The cube Bubble Show's centre holds its air and its faces (the distance from the
+    centre to the middle of each face, on its cap) are within 3% of Evolver's, their
+    walls' radii within 3% too. The enclosed centre's pressure comes from its edges
+    (walls/cells.py, pressures): flat, its faces would sit 7% short."""
     tr = simulate(scene(f"""
         simulation: {{steps: 400}}
         formations: [{{kind: cube, radius: {R}, interval: 0.05}}]
@@ -208,15 +224,17 @@ def test_cube_show_centre_faces_near_surface_evolver_s():
     i, j, _ = finder.springs(p, alive, radii)
     c = len(p) - 1
     mine = (i == c) | (j == c)
-    kappa = finder.wall_curvatures(radii, alive, i, j)[mine]
+    kappa, rim2 = finder.wall_caps(radii, alive, i, j)[mine].T
     other = np.where(i[mine] == c, j[mine], i[mine])
+    assert len(other) == 6 and np.all(np.where(j[mine] == c, kappa, -kappa) < 0)   # bulging out
     d = np.linalg.norm(p[other] - p[c], axis=1)
-    to_face = (radii[c] ** 2 - radii[other] ** 2 + d ** 2) / (2 * d)     # a flat wall's distance
-    laplace = curvature(radii[c], radii[other])
-    assert len(to_face) == 6 and np.all(kappa < 0.05 * laplace)   # the enclosed centre: flat walls
-    np.testing.assert_allclose(to_face / R, EVOLVER["cube-show"]["centre_face_distances"],
-                               rtol=CUBE_FACE_TOLERANCE)
-    assert np.all(to_face / R < np.array(EVOLVER["cube-show"]["centre_face_distances"]))
+    plane = (radii[c] ** 2 - radii[other] ** 2 + d ** 2) / (2 * d)     # the flat wall's distance
+    wall_r = 1.0 / np.abs(kappa)
+    middle = plane + wall_r - np.sqrt(wall_r ** 2 - rim2)              # + the cap's sagitta
+    evolver = np.array(EVOLVER["cube-show"]["centre_face_distances"])
+    np.testing.assert_allclose(middle / R, evolver, rtol=0.03)
+    assert np.all(plane / R < 0.95 * evolver)                          # the caps made the difference
+    np.testing.assert_allclose(wall_r / R, EVOLVER["cube-show"]["walls"]["1-2"]["radius"], rtol=0.03)
     volumes = ContactFinder(radii, with_geometry=True)
     volumes.springs(p, alive, radii)
     held = volumes.cells(radii, alive).volume / (4 / 3 * np.pi * tr.radii ** 3)
@@ -266,7 +284,7 @@ def test_a_volume_solve_that_does_not_converge_names_its_bubbles():
     r = np.array([0.05, 0.04, 0.03])
     solver = VolumeSolver(r)
     stuck = Cells(solver.v0 * np.array([1.0, 0.5, 1.0]), 4 * np.pi * r ** 2,
-                  sp.diags(np.ones(3) * 1e-12).tocsr(), np.zeros(0))
+                  sp.diags(np.ones(3) * 1e-12).tocsr(), 1.0 / r, np.zeros((0, 2)))
     alive = np.ones(3, bool)
     with pytest.raises(SimulationError, match=r"did not converge.*bubbles 1$") as info:
         for k in range(10_000):

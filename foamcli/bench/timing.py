@@ -160,9 +160,9 @@ def time_drawing(ctx, scene, model, state, solver) -> dict:
         s = box["s"]
         radii = solver.radii(s)
         i, j, _ = solver.finder.springs(s.p, s.alive, radii)
-        curvature = (solver.finder.wall_curvatures(radii, s.alive, i, j)
+        caps = (solver.finder.wall_caps(radii, s.alive, i, j)
                      if solver.volumes is not None else None)
-        walls = frame_walls(s.p, radii, smoky, i, j, curvature, smoke_medium=True)
+        walls = frame_walls(s.p, radii, smoky, i, j, caps, smoke_medium=True)
         renderer.draw(s.p, radii, smoky, s.alive, walls, cam, 0.0, extent)
 
     def both():

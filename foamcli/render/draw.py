@@ -157,7 +157,7 @@ class Renderer:
         flags (it draws every wall), only the curvatures of curved walls."""
         if "WALL_BUFFER" in self.features:
             data = (np.ascontiguousarray(planes, np.float32).tobytes() or bytes(16),
-                    np.ascontiguousarray(infos, np.float32).tobytes() or bytes(8))
+                    np.ascontiguousarray(infos, np.float32).tobytes() or bytes(16))
             if self._wall_store is None:
                 self._wall_store = tuple(self.ctx.buffer(reserve=len(d), dynamic=True) for d in data)
             for binding, (buf, raw) in enumerate(zip(self._wall_store, data)):
@@ -179,14 +179,14 @@ class Renderer:
         rows = math.ceil(count / WALL_TEXTURE_WIDTH)
         texels = np.zeros((rows * WALL_TEXTURE_WIDTH, 4), np.float32)
         texels[:len(planes)] = planes
-        info_texels = np.zeros((rows * WALL_TEXTURE_WIDTH, 2), np.float32)
+        info_texels = np.zeros((rows * WALL_TEXTURE_WIDTH, 4), np.float32)
         info_texels[:len(infos)] = infos
         size = (WALL_TEXTURE_WIDTH, rows)
         if self._wall_store is None or self._wall_store[0].size != size:
             if self._wall_store is not None:
                 for t in self._wall_store:
                     t.release()
-            self._wall_store = (self.ctx.texture(size, 4, dtype="f4"), self.ctx.texture(size, 2, dtype="f4"))
+            self._wall_store = (self.ctx.texture(size, 4, dtype="f4"), self.ctx.texture(size, 4, dtype="f4"))
             for t in self._wall_store:
                 t.filter = (self.mgl.NEAREST, self.mgl.NEAREST)
         self._wall_store[0].write(texels.tobytes())
@@ -240,7 +240,7 @@ class Renderer:
         """One frame as (height, width, 3) uint8 sRGB.
 
         p (n, 3), r (n,), smoky, alive (n,) bool; walls = (offsets (n+1,), planes (w, 4),
-        infos (w, 2)) from ``frame_walls``; camera: the scene's camera block; t: time, s;
+        infos (w, 4)) from ``frame_walls``; camera: the scene's camera block; t: time, s;
         smoke: (density (n,) 1/m, colour (n, 3) in [0, 1]) of the smoky bubbles' medium
         (ray-cast path), or None for SMOKE_DENSITY and SMOKE_COLOUR; film_thickness: (n,)
         each film's thickness at its bottom at t = 0, nm (NaN or None: the film's default).

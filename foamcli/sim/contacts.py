@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 import scipy.sparse as sp
 
-from ..walls.cells import Cells, FaceGeometry, cells, curvature
+from ..walls.cells import Cells, FaceGeometry, cells
 from ..walls.kernels import decide, no_hiders
 from ..walls.pairs import match_sorted, overlap_graph
 from .neighbours import NeighbourList, _squared_distances
@@ -242,15 +242,18 @@ class ContactFinder:
                                              + np.bincount(j, grow * cached.share, n)) * alive
         return at_ref
 
-    def wall_curvatures(self, radii: np.ndarray, alive: np.ndarray, i, j) -> np.ndarray:
-        """The curvature of the walls of pairs (i, j) (sorted, among the last ``springs``
-        call's), 1/m, each its Laplace curvature |1/R_i - 1/R_j| as far as the cells
-        curve it (walls/cells.py, wall_curving); zeros without geometry."""
+    def wall_caps(self, radii: np.ndarray, alive: np.ndarray, i, j) -> np.ndarray:
+        """The curved walls of pairs (i, j) (sorted, among the last ``springs`` call's),
+        (m, 2): each wall's curvature, 1/m, > 0 where it bulges into j, and the squared
+        radius of the circle its sphere passes through (walls/cells.py, Cells.caps), from
+        the cells at the references; zeros (flat) without geometry."""
+        caps = np.zeros((len(i), 2))
         if not self.with_geometry or self._vis_pairs is None or not len(i):
-            return np.zeros(len(i))
+            return caps
         n = len(self.r)
-        curving = self.cells(radii, alive).curving
+        known = self.cells(radii, alive).caps
         at = np.minimum(np.searchsorted(self._vis_pairs, i * n + j), len(self._vis_pairs) - 1)
         found = self._vis_pairs[at] == i * n + j
-        return np.where(found, curving[at], 0.0) * curvature(radii[i], radii[j])
+        caps[found] = known[at[found]]
+        return caps
 

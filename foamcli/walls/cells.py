@@ -7,18 +7,19 @@ a face at distance h from the centre h F / 3. The free area comes from the solid
 the faces subtend at the centre: a closed surface subtends 4π from a point inside it and
 0 from one outside, so S_i / R_i² + Σ_j Ω_ij = 4π [the centre is inside the cell].
 
-Walls are curved (Laplace: a bubble's excess pressure is 4γ/R, so the wall between
-bubbles of radii R_i, R_j is a spherical cap of radius R_i R_j / |R_i - R_j| through the
-circle where the two spheres cross), bulging into the larger bubble: each face's lens,
-between its flat power-diagram face and the cap, over the face, is the smaller bubble's.
-That pressure holds for a bubble with a free surface; a cell enclosed by others has no
-free sphere, and its sphere radius (a weight of the power diagram) says nothing of its
-pressure. So a wall curves in full between bubbles that both show a good share of free
-surface, and fades to flat as either's free share falls below FREE_SHARE (wall_curving):
-the cube Bubble Show's enclosed centre has flat walls, which put the middle of its faces
-~7% nearer its centre than Surface Evolver's (whose centre, at a higher pressure, bulges
-outwards: walls of radius 3.09 free radii, the curvature that turns the cube's 90° edges
-into Plateau's 120°; tests/test_volume.py).
+Walls are curved: a wall is a spherical cap whose curvature is the difference of its
+cells' pressures, in curvature units P = Δp / 4γ (Laplace), bulging into the cell of
+the lower one, whose lens over the face goes to the other. A cell with a free surface
+has its sphere's pressure, P = 1/R: between two such the cap has radius
+R_i R_j / |R_i - R_j| and passes through the circle where the two spheres cross,
+meeting both at Plateau's angles. A cell enclosed by others has no free sphere, and its
+sphere radius (a weight of the power diagram) says nothing of its pressure: that comes
+from its edges (pressures: Plateau's 120° where its flat faces meet at their dihedral
+angles, through the cell's mean width), and its caps pass through the circle of each
+face's own area (_caps). Cells between the two are mixed by their free share
+(free_weight). The cube Bubble Show's enclosed centre then has the walls of Surface
+Evolver's, radius 3.09 free radii, and its face middles within 0.3% of Evolver's
+(flat, they sat 7% short; tests/test_volume.py).
 
 Derivatives, in the power weights w = R² (the walls depend on the differences of w only):
 
@@ -34,12 +35,16 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
-from .disk import CHUNK, Boundary, _area_share, boundary, lens_volume, solid_angle
+from .disk import CHUNK, Boundary, _area_share, boundary, lens_volume, moments, solid_angle
 
 
 NEAR_COINCIDENT = 1e-3      # x (R_i + R_j): below this distance a wall's derivative is capped
-FREE_SHARE = 0.1            # a wall curves in full where both bubbles show this share of free sphere
+FREE_SHARE = 0.1            # a cell's pressure is its sphere's from this share of free sphere on
+RIM_SHARE = 0.01            # its walls' caps pass through the spheres' circle from this share on
+PRESSURE_RTOL = 1e-10      # the enclosed cells' pressures, relative residual
+MAX_BEND = 0.7              # no cap bends more than κ x (the larger of its circles' radii)
 
 
 @dataclass
@@ -50,13 +55,16 @@ class FaceGeometry:
     h_j: np.ndarray          # ... and from p_j (d - c_ij), m
     omega_i: np.ndarray      # the face's signed solid angle seen from p_i, sr
     omega_j: np.ndarray      # ... from p_j
-    lens: np.ndarray         # the curved wall's lens over the face, m³ (the smaller bubble's)
+    lens: np.ndarray         # the Laplace cap's lens over the face, m³ (the smaller bubble's)
     d: np.ndarray            # |p_j - p_i|, m
+    polar: np.ndarray        # ∫∫ r² dA over the face about the axis p_i p_j, m⁴
+    quartic: np.ndarray      # ∫∫ r⁴ dA, m⁶
+    edge_i: np.ndarray       # Σ over the face's edges of length x (angle at i - 60°), m (plateau_edges)
+    edge_j: np.ndarray       # ... at j
 
     @staticmethod
     def empty(m: int) -> "FaceGeometry":
-        z = np.zeros(m)
-        return FaceGeometry(z, z.copy(), z.copy(), z.copy(), z.copy(), z.copy(), z.copy())
+        return FaceGeometry(*(np.zeros(m) for _ in range(11)))
 
     def take(self, at) -> "FaceGeometry":
         """The pairs ``at`` (indices), a new FaceGeometry."""
@@ -72,9 +80,11 @@ def curvature(r_i, r_j):
     return np.abs(r_i - r_j) / (r_i * r_j)
 
 
-def cut_face_geometry(r_i, r_j, c, d, rho, G, S, count, tol) -> FaceGeometry:
+def cut_face_geometry(r_i, r_j, c, d, rho, G, S, count, tol, angles) -> FaceGeometry:
     """FaceGeometry of walls whose disks (radius rho, at c from p_i along p_j - p_i, d
-    apart) are cut by the lines G, S (padded, ``count`` each; see disk.py); (b,) each."""
+    apart) are cut by the lines G, S (padded, ``count`` each; see disk.py); (b,) each;
+    ``angles`` (2, b, w): the angles at i and at j of the triangle (i, j, k) of each
+    line's third bubble k."""
     b = len(rho)
     out = FaceGeometry.empty(b)
     out.h_i[:], out.h_j[:], out.d[:] = c, d - c, d
@@ -87,6 +97,9 @@ def cut_face_geometry(r_i, r_j, c, d, rho, G, S, count, tol) -> FaceGeometry:
         wide = int(count[idx].max()) if len(idx) else 0
         edge = boundary(G[idx, :wide], S[idx, :wide], rho[idx], tol[idx])
         _fill(out, idx, edge, rho[idx], r_i[idx], r_j[idx], kappa[idx])
+        length = edge.hi - edge.lo
+        out.edge_i[idx] = np.sum(length * (angles[0, idx, :wide] - np.pi / 3), axis=1)
+        out.edge_j[idx] = np.sum(length * (angles[1, idx, :wide] - np.pi / 3), axis=1)
     return out
 
 
@@ -105,13 +118,64 @@ def _fill(out: FaceGeometry, idx, edge: Boundary, rho, r_i, r_j, kappa) -> None:
     out.omega_i[idx] = solid_angle(edge, out.h_i[idx], r_i)
     out.omega_j[idx] = solid_angle(edge, out.h_j[idx], r_j)
     out.lens[idx] = lens_volume(edge, rho, kappa)
+    out.polar[idx], out.quartic[idx] = moments(edge, rho)
 
 
-def wall_curving(free_share: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """How much of its Laplace curvature each wall (i, j) takes, (m,) in [0, 1]: a
-    smoothstep of the smaller free share of its two bubbles over FREE_SHARE."""
-    x = np.clip(np.minimum(free_share[i], free_share[j]) / FREE_SHARE, 0.0, 1.0)
+def free_weight(free_share: np.ndarray, full: float = FREE_SHARE) -> np.ndarray:
+    """How far each cell's pressure is its sphere's, 4γ/R, (n,) in [0, 1]: a smoothstep of
+    its free share over ``full`` (the rest comes from its edges: pressures)."""
+    x = np.clip(free_share / full, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)
+
+
+def plateau_edges(length, angle):
+    """A face's edges' pull on a cell's pressure: Σ length x (angle - 60°) over its edges,
+    where ``angle`` is the angle at the cell of the triangle of the three bubbles meeting
+    at the edge (the cell's dihedral angle there is 180° less it: Plateau's 120° at 60°)."""
+    return np.sum(length * (angle - np.pi / 3.0), axis=-1)
+
+
+def pressures(R, weight, i, j, area, edge_i, edge_j) -> np.ndarray:
+    """Each cell's pressure in curvature units P = Δp / 4γ, (n,) 1/m, for cells with
+    sphere radii R (n,), free weights ``weight`` (free_weight) and faces (i, j) of areas
+    ``area`` with their plateau_edges sums edge_i, edge_j (faces with area only).
+
+    A free cell's is its sphere's, 1/R. An enclosed cell's comes from its edges, by the
+    mean width of a convex body: a polyhedron's, ½ Σ_e L_e (π - φ_e), is kept by the
+    curved cell whose faces meet at Plateau's 120° instead of at their dihedral angles
+    φ_e, so its faces' curvatures κ_f = P_i - P_j (mean curvature) take up the angles:
+
+        Σ_f A_f (P_i - P_j) = ½ Σ_e L_e (2π/3 - φ_e) = ¼ Σ_f edge_f      (every edge in two faces)
+
+    (the cube Bubble Show's centre: κ = π / 12a over faces of half-width a, within 1% of
+    the 15° that each face turns at its edges). A cell between is tied to 1/R by its
+    free weight s: the rows s/(1 - s) Ā_i (P_i - 1/R_i) join its equation, a symmetric
+    positive definite system (a graph Laplacian over the enclosed cells)."""
+    n = len(R)
+    P = 1.0 / R
+    total = np.bincount(i, area, n) + np.bincount(j, area, n)
+    unknown = (weight < 1.0) & (total > 0.0)
+    if not unknown.any():
+        return P
+    u = np.flatnonzero(unknown)
+    where = np.full(n, -1)
+    where[u] = np.arange(len(u))
+    tie = (weight[u] / (1.0 - weight[u]) + 1e-9) * total[u]
+    rhs = 0.25 * (np.bincount(i, edge_i, n) + np.bincount(j, edge_j, n))[u] + tie * P[u]
+    inner = unknown[i] & unknown[j]
+    # the faces to known pressures move to the right-hand side
+    rhs += (np.bincount(where[i[unknown[i] & ~unknown[j]]], (area * P[j])[unknown[i] & ~unknown[j]], len(u))
+            + np.bincount(where[j[unknown[j] & ~unknown[i]]], (area * P[i])[unknown[j] & ~unknown[i]], len(u)))
+    a, b, w = where[i[inner]], where[j[inner]], area[inner]
+    A = sp.csr_matrix((np.concatenate([-w, -w, total[u] + tie]),
+                       (np.concatenate([a, b, np.arange(len(u))]), np.concatenate([b, a, np.arange(len(u))]))),
+                      shape=(len(u), len(u)))
+    # conjugate gradients, Jacobi-preconditioned (a direct solve fills in: ~1 s at 10,000)
+    diag = total[u] + tie
+    x, _ = spla.cg(A, rhs, x0=P[u], rtol=PRESSURE_RTOL, maxiter=10 * len(u),
+                   M=sp.diags(1.0 / diag))
+    P[u] = x
+    return P
 
 
 @dataclass
@@ -120,21 +184,23 @@ class Cells:
     volume: np.ndarray       # (n,) m³
     free_area: np.ndarray    # (n,) m², the sphere not cut away
     jacobian: sp.csr_matrix  # (n, n) ∂V/∂w, symmetric positive semi-definite
-    curving: np.ndarray      # (m,) each pair's share of its wall's Laplace curvature (wall_curving)
+    pressure: np.ndarray     # (n,) 1/m, Δp / 4γ (pressures)
+    caps: np.ndarray         # (m, 2) each pair's wall: curvature, > 0 bulging into j, 1/m,
+                             # and the squared radius of the circle its sphere passes through, m²
 
 
 def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
-          faces: FaceGeometry, overlapping: np.ndarray | None = None) -> Cells:
+          faces: FaceGeometry, overlapping: np.ndarray | None = None, curved: bool = True) -> Cells:
     """The cells of bubbles with sphere radii ``radii`` (n,), from the FaceGeometry of
     every wall of theirs (pairs i, j). ``overlapping`` (n,) bool: bubbles that overlap
     some other (default: those with a pair); one with no face among them has its whole
-    cell cut away."""
+    cell cut away. ``curved=False``: every wall flat."""
     n = len(radii)
     R = np.asarray(radii, float)
     if overlapping is None:
         overlapping = np.zeros(n, bool)
         overlapping[i] = overlapping[j] = True
-    pairs = (i, j)
+    m = len(i)
     on = np.flatnonzero(faces.area > 0.0)        # indices: cheaper to gather than a mask
     i, j, f = i.take(on), j.take(on), faces.take(on)
     has_face = np.zeros(n, bool)
@@ -148,10 +214,16 @@ def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
     cut_away = overlapping & ~has_face            # every wall hidden: no cell at all
     free = np.where(cut_away, 0.0, np.clip(free, 0.0, 4.0 * np.pi * R ** 2))
     cones = np.bincount(i, f.h_i * f.area, n) + np.bincount(j, f.h_j * f.area, n)
-    # the lens goes to the smaller bubble (the wall bulges into the larger one)
+    caps = np.zeros((m, 2))
     share = free / (4.0 * np.pi * R ** 2)
-    gain = np.where(R[i] < R[j], 1.0, np.where(R[i] > R[j], -1.0, 0.0)) * f.lens * wall_curving(share, i, j)
-    lens = np.bincount(i, gain, n) - np.bincount(j, gain, n)
+    weight = free_weight(share)
+    P = pressures(R, weight, i, j, f.area, f.edge_i, f.edge_j) if curved else 1.0 / R
+    lens = np.zeros(n)
+    if curved:
+        kappa, rim2, gain = _caps(R, weight, free_weight(share, RIM_SHARE), P, i, j, f)
+        caps[on, 0], caps[on, 1] = kappa, rim2
+        # the lens goes to the cell of the higher pressure (the wall bulges out of it)
+        lens = np.bincount(i, gain, n) - np.bincount(j, gain, n)
     volume = np.where(cut_away, 0.0, (R * free + cones) / 3.0 + lens) * alive
     # nearly coincident centres move their wall without bound (c = Δw / 2d): cap that
     off = f.area / (2.0 * np.maximum(f.d, NEAR_COINCIDENT * (R[i] + R[j])))
@@ -159,4 +231,38 @@ def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
     jac = sp.csr_matrix((np.concatenate([-off, -off, diag]),
                          (np.concatenate([i, j, np.arange(n)]), np.concatenate([j, i, np.arange(n)]))),
                         shape=(n, n))
-    return Cells(volume, free, jac, wall_curving(share, *pairs))
+    return Cells(volume, free, jac, P, caps)
+
+
+def _caps(R, weight, rim_weight, P, i, j, f: FaceGeometry):
+    """The faces' (i, j) caps: curvature κ = P_i - P_j, the squared radius of the circle
+    their spheres pass through, and their lenses, (b,) each.
+
+    A cap through the circle where the two spheres cross (radius rho) has the lens
+    ∫∫ (sqrt(1/κ² - r²) - sqrt(1/κ² - rho²)) dA ≈ κ (rho² A - ∫∫r²)/2 + κ³ (rho⁴ A - ∫∫r⁴)/8
+    over the face, from its moments (within 1.3% to κ rho = 0.5); at the Laplace curvature
+    κ_L (a free wall's) the kernel measured it exactly, and the difference is added as far
+    as the wall is free (t, the smaller free weight of its cells). Between free cells the
+    cap meets both spheres there, at Plateau's angles. A face with only edges to other
+    walls has no sphere to meet: its cap passes through the circle of the face's own area,
+    a² = A/π (the mean of r² over the angle round the face: ∮ r² dθ = 2A), which moves the
+    same sphere along its axis by sqrt(1/κ² - rho²) - sqrt(1/κ² - a²): a constant over the
+    face, the lens less A times it. The circle is mixed by the smaller rim weight of the
+    wall's cells (free_weight over RIM_SHARE): only nearly enclosed cells' faces take the
+    face's own circle, as their arcs on the spheres' circle are short (a cap through a
+    smaller circle dips below the plane there, out of the balls)."""
+    rho2 = np.maximum(R[i] ** 2 - f.h_i ** 2, 0.0)
+    rim = np.minimum(rim_weight[i], rim_weight[j])
+    rim2 = rim * rho2 + (1.0 - rim) * f.area / np.pi
+    reach = np.sqrt(np.maximum(rho2, rim2))
+    kappa = np.clip(P[i] - P[j], -MAX_BEND / np.maximum(reach, 1e-300), MAX_BEND / np.maximum(reach, 1e-300))
+    laplace = (R[j] - R[i]) / (R[i] * R[j])            # signed like kappa
+
+    def series(k):
+        return k * (rho2 * f.area - f.polar) / 2.0 + k ** 3 * (rho2 * rho2 * f.area - f.quartic) / 8.0
+    t = np.minimum(weight[i], weight[j])
+    lens = series(kappa) + t * (np.sign(laplace) * f.lens - series(laplace))
+    k2 = kappa * kappa
+    shift = (rim2 - rho2) * kappa / (np.sqrt(np.maximum(1.0 - k2 * rho2, 0.0))
+                                     + np.sqrt(np.maximum(1.0 - k2 * rim2, 0.0)))
+    return kappa, rim2, lens + f.area * shift

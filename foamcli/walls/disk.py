@@ -154,6 +154,17 @@ def solid_angle(edge: Boundary, h: np.ndarray, radius: np.ndarray) -> np.ndarray
     return sh * 2.0 * np.pi * edge.inside - (h / radius) * edge.arc - sh * lines
 
 
+def moments(edge: Boundary, rho: np.ndarray):
+    """∫∫ r² dA and ∫∫ r⁴ dA over the region about the disk's centre, (b,) each: ∮ r⁴/4 dθ
+    and ∮ r⁶/6 dθ, an arc adding rho⁴/4 (rho⁶/6) x its angle, a line piece
+    ∫ S (S² + τ²)/4 dτ (∫ S (S² + τ²)²/6 dτ): r² dθ = S dτ on it."""
+    S, a, b = edge.S, edge.lo, edge.hi
+    d1, d3, d5 = b - a, (b ** 3 - a ** 3) / 3.0, (b ** 5 - a ** 5) / 5.0
+    polar = rho ** 4 * edge.arc / 4.0 + np.sum(S * (S ** 2 * d1 + d3), axis=1) / 4.0
+    quartic = rho ** 6 * edge.arc / 6.0 + np.sum(S * (S ** 4 * d1 + 2.0 * S ** 2 * d3 + d5), axis=1) / 6.0
+    return polar, quartic
+
+
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(8)
 
 

@@ -107,11 +107,11 @@ def _faces(p, r, i, j, subset, adj, areas: float | None, geometry: bool = False)
     held = rho2 <= 0.0
     rho = np.sqrt(np.maximum(rho2, 0.0))
 
-    def done(pairs=np.zeros(0, int), G=None, S=None, count=None, tol=None):
+    def done(pairs=np.zeros(0, int), G=None, S=None, count=None, tol=None, angles=None):
         if not geometry:
             return visible, fraction, None
         return visible, fraction, _geometry(p, r, i, j, c, rho, visible & ~held, pairs, G, S,
-                                            count, tol, fraction)
+                                            count, tol, angles, fraction)
     if m == 0:
         return done()
     # third bubbles overlapping both: nonzeros of A[i] * A[j]
@@ -133,26 +133,34 @@ def _faces(p, r, i, j, subset, adj, areas: float | None, geometry: bool = False)
     killed = dist <= -rho[q]                          # this half-plane misses the disk
     visible[q[killed]] = False
     cuts = ~killed & (dist < rho[q]) & ~flat & visible[q]
-    q, gu, dist = q[cuts], g[cuts] / gn[cuts, None], dist[cuts]
+    q, gu, dist, k = q[cuts], g[cuts] / gn[cuts, None], dist[cuts], k[cuts]
     # per pair, the cutting lines sorted from the deepest cut outwards, padded to one width
     # (one float key, pair + depth in [0, 1): the order within a pair only guides the
     # active set of disk_meets_halfplanes, so ties that rounding merges do not matter)
     order = np.argsort(q + 0.5 * (1.0 + dist / rho[q]) * (1.0 - 1e-9), kind="stable")
-    q, gu, dist = q[order], gu[order], dist[order]
+    q, gu, dist, k = q[order], gu[order], dist[order], k[order]
     start = np.flatnonzero(np.r_[True, q[1:] != q[:-1]]) if len(q) else np.zeros(0, int)
     pairs, count = q[start], np.diff(np.r_[start, len(q)])
     width = int(count.max()) if len(count) else 0
     slot = np.arange(len(q)) - np.repeat(start, count)
     G = np.tile([1.0, 0.0], (len(pairs), width, 1))
     S = np.full((len(pairs), width), np.inf)
-    G[np.repeat(np.arange(len(pairs)), count), slot] = gu
-    S[np.repeat(np.arange(len(pairs)), count), slot] = dist
+    row = np.repeat(np.arange(len(pairs)), count)
+    G[row, slot] = gu
+    S[row, slot] = dist
     rho_p = rho[pairs]
     tol = VISIBILITY_SLACK * (r[i[pairs]] + r[j[pairs]])
     visible[pairs], depth = disk_meets_halfplanes(G, S, rho_p, tol)
     visible[held] = True
     if geometry:
-        return done(pairs, G, S, count, tol)
+        # each line's third bubble k: the angles of the triangle (i, j, k) at i and at j
+        e_i, e_j = p[k] - p[i[q]], p[k] - p[j[q]]
+        angles = np.zeros((2, len(pairs), width))
+        angles[0, row, slot] = np.arccos(np.clip(np.einsum("ij,ij->i", normal[q], e_i)
+                                                 / np.linalg.norm(e_i, axis=1), -1.0, 1.0))
+        angles[1, row, slot] = np.arccos(np.clip(-np.einsum("ij,ij->i", normal[q], e_j)
+                                                 / np.linalg.norm(e_j, axis=1), -1.0, 1.0))
+        return done(pairs, G, S, count, tol, angles)
     if areas is not None:
         fraction[~visible] = 0.0
         # a face that holds a disk of radius sqrt(areas) r_min has at least that area over
@@ -170,9 +178,10 @@ def _faces(p, r, i, j, subset, adj, areas: float | None, geometry: bool = False)
     return visible, fraction, None
 
 
-def _geometry(p, r, i, j, c, rho, faced, pairs, G, S, count, tol, fraction):
+def _geometry(p, r, i, j, c, rho, faced, pairs, G, S, count, tol, angles, fraction):
     """FaceGeometry of the pairs (i, j) with a face (``faced``): those cut by lines
-    (``pairs``, with their G, S, count, tol) and whole disks; sets the exact shares into
+    (``pairs``, with their G, S, count, tol and the angles (2, b, w) of the triangles
+    (i, j, k) at i and j) and whole disks; sets the exact shares into
     ``fraction`` (where given). A held pair (one sphere inside the other) has no face."""
     m = len(i)
     d = np.linalg.norm(p[j] - p[i], axis=1)
@@ -183,7 +192,8 @@ def _geometry(p, r, i, j, c, rho, faced, pairs, G, S, count, tol, fraction):
         at = pairs[keep]
         cut[at] = True
         out.put(at, cut_face_geometry(r[i[at]], r[j[at]], c[at], d[at], rho[at],
-                                      G[keep], S[keep], count[keep], tol[keep]))
+                                      G[keep], S[keep], count[keep], tol[keep],
+                                      angles[:, keep]))
     whole = np.flatnonzero(faced & ~cut)
     out.put(whole, whole_face_geometry(r[i[whole]], r[j[whole]], c[whole], d[whole], rho[whole]))
     out.h_i[:], out.h_j[:], out.d[:] = c, d - c, d

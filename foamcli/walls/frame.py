@@ -33,24 +33,26 @@ def per_bubble_walls(p: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray,
     return offsets, planes, other[order], pair
 
 
-def frame_walls(p, r, smoky, i, j, curvature=None, smoke_medium=False):
+def frame_walls(p, r, smoky, i, j, caps=None, smoke_medium=False):
     """Walls of one frame for the shaders: (offsets (n+1,), planes (w, 4) float32,
-    infos (w, 2) float32), for the shared walls of pairs (i, j) (the springs at p).
+    infos (w, 4) float32), for the shared walls of pairs (i, j) (the springs at p).
 
     infos[:, 0]: 1 where this bubble draws the wall's film: a clear bubble draws a shared
     film only if it has the lower index (a wall is one film, not two), or if the other
     bubble is smoky (whose milky face is drawn by the smoky bubble itself). With
     ``smoke_medium`` (the ray-cast path: smoke is a medium inside an ordinary film) every
     wall is one film, drawn by its lower-indexed bubble.
-    infos[:, 1]: the wall's curvature (m,) ``curvature`` of each pair, 1/m, signed for the
-    bubble: > 0 where the wall bulges into it (it is the larger), < 0 where it bulges away
-    (walls/cells.py); 0 without ``curvature``: flat.
+    infos[:, 1]: the wall's curvature, 1/m, signed for the bubble: > 0 where the wall
+    bulges into it, < 0 where it bulges away; infos[:, 2]: the squared radius of the
+    circle in the wall's plane that its sphere passes through, m² (``caps`` (m, 2) of
+    the pairs, walls/cells.py: the curvature > 0 bulging into j); 0 without: flat.
     """
     offsets, planes, other, pair = per_bubble_walls(p, r, i, j, len(p))
     owner = np.repeat(np.arange(len(p)), np.diff(offsets))
-    infos = np.zeros((len(owner), 2), np.float32)
+    infos = np.zeros((len(owner), 4), np.float32)
     infos[:, 0] = (owner < other) if smoke_medium else smoky[owner] | smoky[other] | (owner < other)
-    if curvature is not None and len(i):
-        kappa = np.asarray(curvature, float)[pair]
-        infos[:, 1] = np.where(r[owner] > r[other], kappa, -kappa)
+    if caps is not None and len(i):
+        caps = np.asarray(caps, float)[pair]
+        infos[:, 1] = np.where(owner == j[pair], caps[:, 0], -caps[:, 0])
+        infos[:, 2] = caps[:, 1]
     return offsets, planes.astype(np.float32), infos

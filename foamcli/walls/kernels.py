@@ -3,8 +3,9 @@
 For each pair (i, j) of overlapping bubbles it finds the third bubbles that cut the wall's
 disk (those overlapping both, from the overlap graph's sorted rows), decides whether any
 of the disk is left (the active-set test of disk.disk_meets_halfplanes), and measures what
-is left: its share of the disk, the solid angles it subtends from both centres and the
-lens of its curved wall (disk.boundary, solid_angle, lens_volume). The numpy functions of
+is left: its share of the disk and, through measure.py, the solid angles it subtends from
+both centres, the lens of its Laplace cap, its moments and its edges' pull on the cells'
+pressures (disk.boundary, solid_angle, lens_volume, moments). The numpy functions of
 disk.py and faces.py are the same computation in batches; the tests hold this kernel to
 them. Compiled once per machine (cache=True, in numba's cache folder).
 """
@@ -17,9 +18,11 @@ import numpy as np
 
 from ..parallel import threads
 from .faces import FACE_RAMP, VISIBILITY_SLACK
+from .measure import LENS_NODES, LENS_WEIGHTS, _edges, _lens, _moments, _solid_angle
 
-LENS_NODES, LENS_WEIGHTS = np.polynomial.legendre.leggauss(8)   # Gauss-Legendre, 8 points
 HIDERS = 4                   # bubbles kept per pair that together hid its wall (_meets' first round)
+FIELDS = ("area", "h_i", "h_j", "omega_i", "omega_j", "lens", "d", "polar", "quartic", "edge_i",
+          "edge_j")
 
 
 def no_hiders(m: int) -> np.ndarray:
@@ -32,8 +35,8 @@ def decide(p, r, i, j, indptr, indices, subset, hiders, weight, geometry=None) -
     (n,), into ``weight`` (m,) and ``geometry`` (cells.FaceGeometry of m, or None) in
     place; the overlap graph's rows indptr, indices; ``hiders`` (m, HIDERS) tried first
     and updated."""
-    fields = ([geometry.area, geometry.h_i, geometry.h_j, geometry.omega_i, geometry.omega_j,
-               geometry.lens, geometry.d] if geometry is not None else [np.empty(0)] * 7)
+    fields = ([getattr(geometry, f) for f in FIELDS] if geometry is not None
+              else [np.empty(0)] * len(FIELDS))
     decide_faces(p, r, i, j, np.asarray(subset, np.int64), indptr, indices, VISIBILITY_SLACK,
                  FACE_RAMP, geometry is not None, hiders, weight, *fields, LENS_NODES,
                  LENS_WEIGHTS, 4 * threads())
@@ -94,9 +97,9 @@ def _meets(gx, gy, S, w, rho, tol, yx, yy):
 
 
 @nb.njit(cache=True)
-def _prune(gx, gy, S, w, rho, keep, px, py, qx, qy):
-    """The lines of (gx, gy, S)[:w] that bound the region, moved to the front in their
-    order; returns how many. The region within the octagon circumscribing the disk is
+def _prune(gx, gy, S, ids, w, rho, keep, px, py, qx, qy):
+    """The lines of (gx, gy, S, ids)[:w] that bound the region, moved to the front in
+    their order; returns how many. The region within the octagon circumscribing the disk is
     clipped by each line in turn (a convex polygon, Sutherland-Hodgman); a line whose
     slack exceeds ``keep`` at every vertex left does not touch it, and a convex region is
     the intersection of the half-planes that touch it, so within the disk nothing it
@@ -144,7 +147,7 @@ def _prune(gx, gy, S, w, rho, keep, px, py, qx, qy):
                 touches = True
                 break
         if touches:
-            gx[kept], gy[kept], S[kept] = gx[l], gy[l], S[l]
+            gx[kept], gy[kept], S[kept], ids[kept] = gx[l], gy[l], S[l], ids[l]
             kept += 1
     return kept
 
@@ -202,54 +205,14 @@ def _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order):
     return two_pi - min(covered, two_pi)
 
 
-@nb.njit(cache=True)
-def _solid_angle(S, lo, hi, w, arc, h, radius):
-    """disk.solid_angle for one disk seen from height h over its centre."""
-    sh = 1.0 if h >= 0.0 else -1.0
-    ah = abs(h)
-    inside = True
-    lines = 0.0
-    for l in range(w):
-        if S[l] < 0.0:
-            inside = False
-        a = max(abs(S[l]), 1e-300)
-        ss = 1.0 if S[l] >= 0.0 else -1.0
-        t1, t0 = hi[l], lo[l]
-        lines += ss * (math.atan(ah * t1 / (a * math.sqrt(t1 * t1 + a * a + ah * ah)))
-                       - math.atan(ah * t0 / (a * math.sqrt(t0 * t0 + a * a + ah * ah))))
-    return sh * 2.0 * math.pi * (1.0 if inside else 0.0) - (h / radius) * arc - sh * lines
-
-
-@nb.njit(cache=True, inline="always")
-def _lens_G(r2, kappa, rho):
-    """∫_0^r height(s) s ds of disk.lens_volume, at r² = r2."""
-    q = (kappa * rho) ** 2
-    if q < 1e-4:
-        return kappa * (rho * rho * r2 / 4 - r2 * r2 / 8) + kappa ** 3 * (rho ** 4 * r2 / 16 - r2 ** 3 / 48)
-    x = min(kappa * kappa * r2, 1.0)
-    return (-math.expm1(1.5 * math.log1p(-x)) / 3 - math.sqrt(1.0 - q) * x / 2) / kappa ** 3
-
-
-@nb.njit(cache=True)
-def _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights):
-    """disk.lens_volume for one disk."""
-    total = _lens_G(rho * rho, kappa, rho) * arc
-    for l in range(w):
-        mid, half = 0.5 * (hi[l] + lo[l]), 0.5 * (hi[l] - lo[l])
-        for q in range(len(nodes)):
-            tau = mid + half * nodes[q]
-            r2 = S[l] * S[l] + tau * tau
-            total += weights[q] * half * S[l] * _lens_G(r2, kappa, rho) / max(r2, 1e-300)
-    return total
-
-
 @nb.njit(cache=True, parallel=True)
 def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geometry, hiders,
-                 weight, area, h_i, h_j, omega_i, omega_j, lens, dist, nodes, weights, parts):
+                 weight, area, h_i, h_j, omega_i, omega_j, lens, dist, polar, quartic, edge_i,
+                 edge_j, nodes, weights, parts):
     """For the pairs ``subset`` of (pi, pj): face weights (faces.face_weights) into
     ``weight`` and, with ``geometry``, their FaceGeometry fields (cells.py) into area, h_i,
-    h_j, omega_i, omega_j, lens, dist (all indexed like the pairs: the others are left as
-    they are). Third bubbles come from
+    h_j, omega_i, omega_j, lens, dist, polar, quartic, edge_i, edge_j (all indexed like the pairs:
+    the others are left as they are). Third bubbles come from
     the overlap graph (indptr, indices: CSR, sorted rows). ``hiders`` (m, HIDERS),
     indexed like the pairs: the bubbles that hid each pair's wall when it was last
     decided (-1 padded: none), tried first, and updated: most overlapping pairs are
@@ -286,6 +249,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
             q = subset[t]
             _decide_one(p, r, pi[q], pj[q], indptr, indices, slack, face_ramp, geometry,
                         hiders[q], q, weight, area, h_i, h_j, omega_i, omega_j, lens, dist,
+                        polar, quartic, edge_i, edge_j,
                         gx, gy, S, ids, lo, hi, yx, yy, starts, ends, order, px, py, qx, qy,
                         mark, stamped, nodes, weights)
 
@@ -322,7 +286,8 @@ def _insert(gx, gy, S, ids, w, g1, g2, dd, gn, k):
 
 @nb.njit(cache=True)
 def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, q, weight,
-                area, h_i, h_j, omega_i, omega_j, lens, dist, gx, gy, S, ids, lo, hi, yx, yy,
+                area, h_i, h_j, omega_i, omega_j, lens, dist, polar, quartic, edge_i, edge_j, gx, gy, S,
+                ids, lo, hi, yx, yy,
                 starts, ends, order, px, py, qx, qy, mark, stamped, nodes, weights):
     """decide_faces for the pair (i, j), pair q of the arrays. ``hide`` (HIDERS,): the
     bubbles that hid the wall when it was last decided (-1 padded), tried first, and
@@ -340,6 +305,7 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, q
     weight[q] = 0.0
     if geometry:
         area[q], omega_i[q], omega_j[q], lens[q] = 0.0, 0.0, 0.0, 0.0
+        polar[q], quartic[q], edge_i[q], edge_j[q] = 0.0, 0.0, 0.0, 0.0
         h_i[q], h_j[q], dist[q] = c, d - c, d
     if rho2 <= 0.0:
         _hidden_by(hide, -1)
@@ -402,7 +368,7 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, q
                 for h in range(empty):
                     hide[h] = ids[h]
             return
-    w = _prune(gx, gy, S, w, rho, tol, px, py, qx, qy)    # the lines that bound the face
+    w = _prune(gx, gy, S, ids, w, rho, tol, px, py, qx, qy)    # the lines that bound the face
     arc = _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order)
     covered = 0.5 * rho2 * arc
     for l in range(w):
@@ -415,3 +381,5 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, q
         omega_j[q] = _solid_angle(S, lo, hi, w, arc, d - c, r[j])
         kappa = abs(r[i] - r[j]) / (r[i] * r[j])
         lens[q] = _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights)
+        polar[q], quartic[q] = _moments(S, lo, hi, w, arc, rho2)
+        edge_i[q], edge_j[q] = _edges(p, i, j, nx, ny, nz, ids, lo, hi, w)
