@@ -43,7 +43,7 @@ from .disk import CHUNK, Boundary, _area_share, boundary, lens_volume, moments, 
 NEAR_COINCIDENT = 1e-3      # x (R_i + R_j): below this distance a wall's derivative is capped
 FREE_SHARE = 0.1            # a cell's pressure is its sphere's from this share of free sphere on
 RIM_SHARE = 0.01            # its walls' caps pass through the spheres' circle from this share on
-PRESSURE_RTOL = 1e-10      # the enclosed cells' pressures, relative residual
+PRESSURE_RTOL = 1e-7       # the enclosed cells' pressures, relative residual (a rule, not a law)
 MAX_BEND = 0.7              # no cap bends more than κ x (the larger of its circles' radii)
 
 
