@@ -210,6 +210,21 @@ def test_unequal_double_is_surface_evolver_s_with_films_at_120_degrees_as_drawn(
     assert abs(flat[0] - 120.0) > 10.0
 
 
+def test_a_small_bubble_on_a_large_one_keeps_its_full_laplace_cap():
+    """Free radii 1 and 0.2: the wall bends by κ_L rho ≈ 0.8, more than an enclosed
+    cell's cap may (MAX_BEND), and keeps its Laplace curvature, bulging into the large one."""
+    p = np.array([[0.0, 0, 0], [0.98, 0, 0]])
+    r = np.array([1.0, 0.2])
+    i, j = np.array([0]), np.array([1])
+    _, geo = face_geometry(p, r, i, j)
+    got = cells(r, np.ones(2, bool), i, j, geo)
+    rho2 = r[0] ** 2 - geo.h_i[0] ** 2
+    from foamcli.walls.cells import MAX_BEND
+    assert curvature(r[0], r[1]) * np.sqrt(rho2) > MAX_BEND + 0.05
+    assert got.caps[0, 0] == pytest.approx(-curvature(r[0], r[1]), rel=1e-12)
+    assert got.caps[0, 1] == pytest.approx(rho2, rel=1e-12)
+
+
 def test_cube_show_centre_faces_are_surface_evolver_s():
     """The cube Bubble Show's centre holds its air and its faces (the distance from the
     centre to the middle of each face, on its cap) are within 3% of Evolver's, their

@@ -44,7 +44,7 @@ NEAR_COINCIDENT = 1e-3      # x (R_i + R_j): below this distance a wall's deriva
 FREE_SHARE = 0.1            # a cell's pressure is its sphere's from this share of free sphere on
 RIM_SHARE = 0.01            # its walls' caps pass through the spheres' circle from this share on
 PRESSURE_RTOL = 1e-7       # the enclosed cells' pressures, relative residual (a rule, not a law)
-MAX_BEND = 0.7              # no cap bends more than κ x (the larger of its circles' radii)
+MAX_BEND = 0.7              # no cap but a Laplace one bends more than κ x (its circles' radius)
 
 
 @dataclass
@@ -98,8 +98,8 @@ def cut_face_geometry(r_i, r_j, c, d, rho, G, S, count, tol, angles) -> FaceGeom
         edge = boundary(G[idx, :wide], S[idx, :wide], rho[idx], tol[idx])
         _fill(out, idx, edge, rho[idx], r_i[idx], r_j[idx], kappa[idx])
         length = edge.hi - edge.lo
-        out.edge_i[idx] = np.sum(length * (angles[0, idx, :wide] - np.pi / 3), axis=1)
-        out.edge_j[idx] = np.sum(length * (angles[1, idx, :wide] - np.pi / 3), axis=1)
+        out.edge_i[idx] = plateau_edges(length, angles[0, idx, :wide])
+        out.edge_j[idx] = plateau_edges(length, angles[1, idx, :wide])
     return out
 
 
@@ -164,8 +164,9 @@ def pressures(R, weight, i, j, area, edge_i, edge_j) -> np.ndarray:
     rhs = 0.25 * (np.bincount(i, edge_i, n) + np.bincount(j, edge_j, n))[u] + tie * P[u]
     inner = unknown[i] & unknown[j]
     # the faces to known pressures move to the right-hand side
-    rhs += (np.bincount(where[i[unknown[i] & ~unknown[j]]], (area * P[j])[unknown[i] & ~unknown[j]], len(u))
-            + np.bincount(where[j[unknown[j] & ~unknown[i]]], (area * P[i])[unknown[j] & ~unknown[i]], len(u)))
+    i_only, j_only = unknown[i] & ~unknown[j], unknown[j] & ~unknown[i]
+    rhs += (np.bincount(where[i[i_only]], (area * P[j])[i_only], len(u))
+            + np.bincount(where[j[j_only]], (area * P[i])[j_only], len(u)))
     a, b, w = where[i[inner]], where[j[inner]], area[inner]
     A = sp.csr_matrix((np.concatenate([-w, -w, total[u] + tie]),
                        (np.concatenate([a, b, np.arange(len(u))]), np.concatenate([b, a, np.arange(len(u))]))),
@@ -254,9 +255,10 @@ def _caps(R, weight, rim_weight, P, i, j, f: FaceGeometry):
     rho2 = np.maximum(R[i] ** 2 - f.h_i ** 2, 0.0)
     rim = np.minimum(rim_weight[i], rim_weight[j])
     rim2 = rim * rho2 + (1.0 - rim) * f.area / np.pi
-    reach = np.sqrt(np.maximum(rho2, rim2))
-    kappa = np.clip(P[i] - P[j], -MAX_BEND / np.maximum(reach, 1e-300), MAX_BEND / np.maximum(reach, 1e-300))
     laplace = (R[j] - R[i]) / (R[i] * R[j])            # signed like kappa
+    # a free wall keeps its Laplace cap (|κ_L| rho < 1 always); others bend at most MAX_BEND
+    bound = np.maximum(MAX_BEND / np.maximum(np.sqrt(np.maximum(rho2, rim2)), 1e-300), np.abs(laplace))
+    kappa = np.clip(P[i] - P[j], -bound, bound)
 
     def series(k):
         return k * (rho2 * f.area - f.polar) / 2.0 + k ** 3 * (rho2 * rho2 * f.area - f.quartic) / 8.0
