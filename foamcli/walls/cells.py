@@ -43,7 +43,8 @@ from .disk import CHUNK, Boundary, _area_share, boundary, lens_volume, moments, 
 NEAR_COINCIDENT = 1e-3      # x (R_i + R_j): below this distance a wall's derivative is capped
 FREE_SHARE = 0.1            # a cell's pressure is its sphere's from this share of free sphere on
 RIM_SHARE = 0.01            # its walls' caps pass through the spheres' circle from this share on
-PRESSURE_RTOL = 1e-7       # the enclosed cells' pressures, relative residual (a rule, not a law)
+DIRECT_PRESSURES = 2000     # up to this many enclosed cells, their pressures by a direct solve
+PRESSURE_RTOL = 1e-12      # the enclosed cells' pressures: looser, the lenses jitter with CG's iteration count (a foam never settles)
 MAX_BEND = 0.7              # no cap but a Laplace one bends more than κ x (its circles' radius)
 
 
@@ -171,6 +172,9 @@ def pressures(R, weight, i, j, area, edge_i, edge_j) -> np.ndarray:
     A = sp.csr_matrix((np.concatenate([-w, -w, total[u] + tie]),
                        (np.concatenate([a, b, np.arange(len(u))]), np.concatenate([b, a, np.arange(len(u))]))),
                       shape=(len(u), len(u)))
+    if len(u) <= DIRECT_PRESSURES:
+        P[u] = spla.spsolve(A.tocsc(), rhs)
+        return P
     # conjugate gradients, Jacobi-preconditioned (a direct solve fills in: ~1 s at 10,000)
     diag = total[u] + tie
     x, _ = spla.cg(A, rhs, x0=P[u], rtol=PRESSURE_RTOL, maxiter=10 * len(u),
