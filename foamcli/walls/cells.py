@@ -38,6 +38,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .disk import CHUNK, Boundary, _area_share, boundary, lens_volume, moments, solid_angle
+from .measure import lens_series
 
 
 NEAR_COINCIDENT = 1e-3      # x (R_i + R_j): below this distance a wall's derivative is capped
@@ -263,11 +264,9 @@ def _caps(R, weight, rim_weight, P, i, j, f: FaceGeometry):
     # a free wall keeps its Laplace cap (|κ_L| rho < 1 always); others bend at most MAX_BEND
     bound = np.maximum(MAX_BEND / np.maximum(np.sqrt(np.maximum(rho2, rim2)), 1e-300), np.abs(laplace))
     kappa = np.clip(P[i] - P[j], -bound, bound)
-
-    def series(k):
-        return k * (rho2 * f.area - f.polar) / 2.0 + k ** 3 * (rho2 * rho2 * f.area - f.quartic) / 8.0
     t = np.minimum(weight[i], weight[j])
-    lens = series(kappa) + t * (np.sign(laplace) * f.lens - series(laplace))
+    lens = (lens_series(kappa, rho2, f.area, f.polar, f.quartic)
+            + t * (np.sign(laplace) * f.lens - lens_series(laplace, rho2, f.area, f.polar, f.quartic)))
     k2 = kappa * kappa
     shift = (rim2 - rho2) * kappa / (np.sqrt(np.maximum(1.0 - k2 * rho2, 0.0))
                                      + np.sqrt(np.maximum(1.0 - k2 * rim2, 0.0)))

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .measure import LENS_SERIES, lens_series
+
 CHUNK = 4096                 # disks per vectorised batch
 
 
@@ -173,8 +175,11 @@ def lens_volume(edge: Boundary, rho: np.ndarray, kappa: np.ndarray) -> np.ndarra
     (a curved wall, bulging by kappa rho²/2 at the centre), over the region, (b,).
 
     ∫∫ height dA = ∮ G(r) dθ with G(r) = ∫_0^r height(s) s ds: an arc adds G(rho) × its
-    angle, a line piece ∫ S G(r) / r² dτ (r² = S² + τ²: smooth, by Gauss-Legendre)."""
+    angle, a line piece ∫ S G(r) / r² dτ (r² = S² + τ²: smooth, by Gauss-Legendre); below
+    κ rho = LENS_SERIES, the series from the region's moments (measure.lens_series)."""
     q = (kappa * rho) ** 2
+    polar, quartic = moments(edge, rho)
+    series_lens = lens_series(kappa, rho ** 2, _area_share(edge, rho) * np.pi * rho ** 2, polar, quartic)
 
     def G(r2):
         x = kappa[:, None] ** 2 * r2
@@ -193,7 +198,7 @@ def lens_volume(edge: Boundary, rho: np.ndarray, kappa: np.ndarray) -> np.ndarra
         tau = mid + half * t
         r2 = edge.S ** 2 + tau ** 2
         total += np.sum(w * half * edge.S * G(r2) / np.maximum(r2, 1e-300), axis=1)
-    return arcs + total
+    return np.where(kappa * rho < LENS_SERIES, series_lens, arcs + total)
 
 
 def _dots(a: np.ndarray, g: np.ndarray) -> np.ndarray:

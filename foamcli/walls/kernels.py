@@ -380,6 +380,6 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, q
         omega_i[q] = _solid_angle(S, lo, hi, w, arc, c, r[i])
         omega_j[q] = _solid_angle(S, lo, hi, w, arc, d - c, r[j])
         kappa = abs(r[i] - r[j]) / (r[i] * r[j])
-        lens[q] = _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights)
         polar[q], quartic[q] = _moments(S, lo, hi, w, arc, rho2)
+        lens[q] = _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights, area[q], polar[q], quartic[q])
         edge_i[q], edge_j[q] = _edges(p, i, j, nx, ny, nz, ids, lo, hi, w)

@@ -11,6 +11,9 @@ import numba as nb
 import numpy as np
 
 LENS_NODES, LENS_WEIGHTS = np.polynomial.legendre.leggauss(8)   # Gauss-Legendre, 8 points
+# below this κ rho, a lens is its two-term series from the face's moments (lens_series):
+# within 0.375 (κ rho)⁴ < 6e-4 of itself, and 80% of a foam's walls, at a tenth of the cost
+LENS_SERIES = 0.2
 
 
 @nb.njit(cache=True)
@@ -44,9 +47,21 @@ def _lens_G(r2, kappa, rho):
     return (-math.expm1(1.5 * math.log1p(-x)) / 3 - math.sqrt(1.0 - q) * x / 2) / k3
 
 
+def lens_series(kappa, rho2, area, polar, quartic):
+    """The lens of a cap of curvature kappa through the circle rho² over a face of this
+    area and moments (∫∫ r², ∫∫ r⁴): height = κ (rho² - r²)/2 + κ³ (rho⁴ - r⁴)/8 + O(κ⁵ rho⁶)
+    integrated; numpy arrays or floats (the kernel's compiled copy: _lens_series)."""
+    return kappa * ((rho2 * area - polar) / 2.0 + kappa * kappa * (rho2 * rho2 * area - quartic) / 8.0)
+
+
+_lens_series = nb.njit(cache=True, inline="always")(lens_series)
+
+
 @nb.njit(cache=True)
-def _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights):
-    """disk.lens_volume for one disk."""
+def _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights, area, polar, quartic):
+    """disk.lens_volume for one disk of this area and moments."""
+    if kappa * rho < LENS_SERIES:
+        return _lens_series(kappa, rho * rho, area, polar, quartic)
     total = _lens_G(rho * rho, kappa, rho) * arc
     for l in range(w):
         mid, half = 0.5 * (hi[l] + lo[l]), 0.5 * (hi[l] - lo[l])
