@@ -247,11 +247,65 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         last = (part + 1) * len(subset) // parts
         for t in range(first, last):
             q = subset[t]
-            _decide_one(p, r, pi[q], pj[q], indptr, indices, slack, face_ramp, geometry,
+            i, j, hide = pi[q], pj[q], hiders[q]
+            if hide[0] >= 0 and hide[1] < 0:
+                # one bubble hid the wall alone last time, as it does most of a foam's
+                # hidden walls: does it still? (a call of _decide_one costs ~10x the test)
+                d, nx, ny, nz, c, rho2 = _axis(p, r, i, j)
+                if rho2 > 0.0:
+                    ux, uy, uz, vx, vy, vz = _basis(nx, ny, nz)
+                    g1, g2, s = _line(p, r, i, hide[0], c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
+                    if _misses(s, math.sqrt(g1 * g1 + g2 * g2), math.sqrt(rho2), r[i] + r[j]):
+                        weight[q] = 0.0
+                        if geometry:
+                            _clear(q, c, d, area, h_i, h_j, omega_i, omega_j, lens, dist, polar,
+                                   quartic, edge_i, edge_j)
+                        continue
+            _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry,
                         hiders[q], q, weight, area, h_i, h_j, omega_i, omega_j, lens, dist,
                         polar, quartic, edge_i, edge_j,
                         gx, gy, S, ids, lo, hi, yx, yy, starts, ends, order, px, py, qx, qy,
                         mark, stamped, nodes, weights)
+
+
+@nb.njit(cache=True, inline="always")
+def _axis(p, r, i, j):
+    """The wall of the pair (i, j): d = |p_j - p_i|, the unit axis n (x for coincident
+    centres), the wall's distance c from p_i along it and its disk's rho² (<= 0: one
+    sphere holds the other)."""
+    dx, dy, dz = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], p[j, 2] - p[i, 2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    safe = max(d, 1e-12)
+    nx, ny, nz = dx / safe, dy / safe, dz / safe
+    if d < 1e-12:
+        nx, ny, nz = 1.0, 0.0, 0.0
+    c = (r[i] * r[i] - r[j] * r[j] + d * d) / (2.0 * safe)
+    return d, nx, ny, nz, c, r[i] * r[i] - c * c
+
+
+@nb.njit(cache=True, inline="always")
+def _basis(nx, ny, nz):
+    """The wall plane's basis u, v for the axis n, as walls.planes.plane_basis."""
+    hx, hy, hz = (1.0, 0.0, 0.0) if abs(nx) < 0.9 else (0.0, 1.0, 0.0)
+    ux, uy, uz = ny * hz - nz * hy, nz * hx - nx * hz, nx * hy - ny * hx
+    un = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / un, uy / un, uz / un
+    return ux, uy, uz, ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux
+
+
+@nb.njit(cache=True, inline="always")
+def _misses(s, gn, rho, scale):
+    """Whether a third bubble's half-plane (s, |g|: _line) leaves nothing of the disk:
+    the wall is hidden by that bubble alone."""
+    return (s < 0.0) if gn < 1e-12 * scale else (s / gn <= -rho)
+
+
+@nb.njit(cache=True, inline="always")
+def _clear(q, c, d, area, h_i, h_j, omega_i, omega_j, lens, dist, polar, quartic, edge_i, edge_j):
+    """Pair q's FaceGeometry where it has no face: its axis, nothing else."""
+    area[q], omega_i[q], omega_j[q], lens[q] = 0.0, 0.0, 0.0, 0.0
+    polar[q], quartic[q], edge_i[q], edge_j[q] = 0.0, 0.0, 0.0, 0.0
+    h_i[q], h_j[q], dist[q] = c, d - c, d
 
 
 @nb.njit(cache=True, inline="always")
@@ -294,29 +348,15 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, q
     rewritten: one bubble whose half-plane misses the disk, or up to HIDERS whose
     half-planes leave nothing of it together (all -1: the wall is visible, or nothing hid
     it)."""
-    dx, dy, dz = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], p[j, 2] - p[i, 2]
-    d = math.sqrt(dx * dx + dy * dy + dz * dz)
-    safe = max(d, 1e-12)
-    nx, ny, nz = dx / safe, dy / safe, dz / safe
-    if d < 1e-12:
-        nx, ny, nz = 1.0, 0.0, 0.0
-    c = (r[i] * r[i] - r[j] * r[j] + d * d) / (2.0 * safe)
-    rho2 = r[i] * r[i] - c * c
+    d, nx, ny, nz, c, rho2 = _axis(p, r, i, j)
     weight[q] = 0.0
     if geometry:
-        area[q], omega_i[q], omega_j[q], lens[q] = 0.0, 0.0, 0.0, 0.0
-        polar[q], quartic[q], edge_i[q], edge_j[q] = 0.0, 0.0, 0.0, 0.0
-        h_i[q], h_j[q], dist[q] = c, d - c, d
+        _clear(q, c, d, area, h_i, h_j, omega_i, omega_j, lens, dist, polar, quartic, edge_i, edge_j)
     if rho2 <= 0.0:
         _hidden_by(hide, -1)
         return                                     # one sphere holds the other: no face
     rho = math.sqrt(rho2)
-    # the plane's basis, as walls.planes.plane_basis
-    hx, hy, hz = (1.0, 0.0, 0.0) if abs(nx) < 0.9 else (0.0, 1.0, 0.0)
-    ux, uy, uz = ny * hz - nz * hy, nz * hx - nx * hz, nx * hy - ny * hx
-    un = math.sqrt(ux * ux + uy * uy + uz * uz)
-    ux, uy, uz = ux / un, uy / un, uz / un
-    vx, vy, vz = ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux
+    ux, uy, uz, vx, vy, vz = _basis(nx, ny, nz)
     scale = r[i] + r[j]
     tol = slack * scale
     if hide[0] >= 0:                               # the bubbles that hid the wall last time
@@ -327,7 +367,7 @@ def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, q
                 break
             g1, g2, s = _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
             gn = math.sqrt(g1 * g1 + g2 * g2)
-            if (s < 0.0) if gn < 1e-12 * scale else (s / gn <= -rho):
+            if _misses(s, gn, rho, scale):
                 _hidden_by(hide, k)
                 return
             if gn >= 1e-12 * scale and s / gn < rho:
