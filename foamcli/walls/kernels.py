@@ -248,22 +248,24 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         for t in range(first, last):
             q = subset[t]
             i, j, hide = pi[q], pj[q], hiders[q]
-            if hide[0] >= 0 and hide[1] < 0:
-                # one bubble hid the wall alone last time, as it does most of a foam's
-                # hidden walls: does it still? (a call of _decide_one costs ~10x the test)
-                d, nx, ny, nz, c, rho2 = _axis(p, r, i, j)
-                if rho2 > 0.0:
-                    ux, uy, uz, vx, vy, vz = _basis(nx, ny, nz)
-                    g1, g2, s = _line(p, r, i, hide[0], c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
-                    if _misses(s, math.sqrt(g1 * g1 + g2 * g2), math.sqrt(rho2), r[i] + r[j]):
-                        weight[q] = 0.0
-                        if geometry:
-                            _clear(q, c, d, area, h_i, h_j, omega_i, omega_j, lens, dist, polar,
-                                   quartic, edge_i, edge_j)
-                        continue
-            _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry,
-                        hiders[q], q, weight, area, h_i, h_j, omega_i, omega_j, lens, dist,
-                        polar, quartic, edge_i, edge_j,
+            d, nx, ny, nz, c, rho2 = _axis(p, r, i, j)
+            weight[q] = 0.0
+            if geometry:
+                _clear(q, c, d, area, h_i, h_j, omega_i, omega_j, lens, dist, polar, quartic,
+                       edge_i, edge_j)
+            if rho2 <= 0.0:
+                _hidden_by(hide, -1)
+                continue                           # one sphere holds the other: no face
+            rho = math.sqrt(rho2)
+            ux, uy, uz, vx, vy, vz = _basis(nx, ny, nz)
+            # most hidden walls are hidden by the same bubbles as last time: tried here,
+            # in the loop (a call of _decide_one costs several times the test)
+            if hide[0] >= 0 and _hidden_again(p, r, i, j, c, rho, slack, nx, ny, nz, ux, uy, uz,
+                                              vx, vy, vz, hide, gx, gy, S, ids, yx, yy):
+                continue
+            _decide_one(p, r, i, j, d, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr, indices,
+                        slack, face_ramp, geometry, hide, q, weight, area, h_i, h_j, omega_i,
+                        omega_j, lens, dist, polar, quartic, edge_i, edge_j,
                         gx, gy, S, ids, lo, hi, yx, yy, starts, ends, order, px, py, qx, qy,
                         mark, stamped, nodes, weights)
 
@@ -338,43 +340,42 @@ def _insert(gx, gy, S, ids, w, g1, g2, dd, gn, k):
     gx[at], gy[at], S[at], ids[at] = g1 / gn, g2 / gn, dd, k
 
 
+@nb.njit(cache=True, inline="always")
+def _hidden_again(p, r, i, j, c, rho, slack, nx, ny, nz, ux, uy, uz, vx, vy, vz, hide, gx, gy, S,
+                  ids, yx, yy):
+    """Whether the bubbles that hid the wall of (i, j) when it was last decided, ``hide``
+    (HIDERS,), -1 padded, hide it still: one whose half-plane misses the disk (then it
+    alone is kept in ``hide``), or all of them together. gx, gy, S, ids, yx, yy: scratch."""
+    scale = r[i] + r[j]
+    w = 0
+    for h in range(len(hide)):
+        k = hide[h]
+        if k < 0:
+            break
+        g1, g2, s = _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
+        gn = math.sqrt(g1 * g1 + g2 * g2)
+        if _misses(s, gn, rho, scale):
+            _hidden_by(hide, k)
+            return True
+        if gn >= 1e-12 * scale and s / gn < rho:
+            _insert(gx, gy, S, ids, w, g1, g2, s / gn, gn, k)
+            w += 1
+    return w > 1 and _meets(gx, gy, S, w, rho, slack * scale, yx, yy) > 0
+
+
 @nb.njit(cache=True)
-def _decide_one(p, r, i, j, indptr, indices, slack, face_ramp, geometry, hide, q, weight,
-                area, h_i, h_j, omega_i, omega_j, lens, dist, polar, quartic, edge_i, edge_j, gx, gy, S,
-                ids, lo, hi, yx, yy,
-                starts, ends, order, px, py, qx, qy, mark, stamped, nodes, weights):
-    """decide_faces for the pair (i, j), pair q of the arrays. ``hide`` (HIDERS,): the
-    bubbles that hid the wall when it was last decided (-1 padded), tried first, and
-    rewritten: one bubble whose half-plane misses the disk, or up to HIDERS whose
-    half-planes leave nothing of it together (all -1: the wall is visible, or nothing hid
-    it)."""
-    d, nx, ny, nz, c, rho2 = _axis(p, r, i, j)
-    weight[q] = 0.0
-    if geometry:
-        _clear(q, c, d, area, h_i, h_j, omega_i, omega_j, lens, dist, polar, quartic, edge_i, edge_j)
-    if rho2 <= 0.0:
-        _hidden_by(hide, -1)
-        return                                     # one sphere holds the other: no face
-    rho = math.sqrt(rho2)
-    ux, uy, uz, vx, vy, vz = _basis(nx, ny, nz)
+def _decide_one(p, r, i, j, d, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr, indices, slack,
+                face_ramp, geometry, hide, q, weight, area, h_i, h_j, omega_i, omega_j, lens,
+                dist, polar, quartic, edge_i, edge_j, gx, gy, S, ids, lo, hi, yx, yy, starts,
+                ends, order, px, py, qx, qy, mark, stamped, nodes, weights):
+    """decide_faces for the pair (i, j), pair q of the arrays, d apart, whose wall (c,
+    rho, the axis n and the plane's basis u, v) the last hiders did not hide: from all its third
+    bubbles. ``hide`` (HIDERS,) is rewritten: one bubble whose half-plane misses the disk,
+    or up to HIDERS whose half-planes leave nothing of it together (all -1: the wall is
+    visible, or nothing hid it). The pair's weight and geometry come cleared."""
+    rho2 = rho * rho
     scale = r[i] + r[j]
     tol = slack * scale
-    if hide[0] >= 0:                               # the bubbles that hid the wall last time
-        w = 0
-        for h in range(len(hide)):
-            k = hide[h]
-            if k < 0:
-                break
-            g1, g2, s = _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
-            gn = math.sqrt(g1 * g1 + g2 * g2)
-            if _misses(s, gn, rho, scale):
-                _hidden_by(hide, k)
-                return
-            if gn >= 1e-12 * scale and s / gn < rho:
-                _insert(gx, gy, S, ids, w, g1, g2, s / gn, gn, k)
-                w += 1
-        if w > 1 and _meets(gx, gy, S, w, rho, tol, yx, yy) > 0:
-            return                                 # still nothing left of it between them
     # the third bubbles: row j's members that row i holds (marked with i, once for the
     # run of pairs of one i: the pairs come sorted by i); in order of k, as a merge
     if stamped[0] != i:
