@@ -415,7 +415,8 @@ def _decide_one(p, r, i, j, d, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indpt
     for l in range(w):
         covered += 0.5 * S[l] * (hi[l] - lo[l])
     share = min(max(covered / (math.pi * rho2), 0.0), 1.0)
-    weight[q] = _smoothstep(share * rho2 / (face_ramp * min(r[i], r[j]) ** 2))
+    small = min(r[i], r[j])
+    weight[q] = _smoothstep(share * rho2 / (face_ramp * small * small))
     if geometry:
         area[q] = share * math.pi * rho2
         omega_i[q] = _solid_angle(S, lo, hi, w, arc, c, r[i])
