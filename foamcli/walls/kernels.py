@@ -230,6 +230,8 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         gy = np.empty(width)
         S = np.empty(width)
         ids = np.empty(width, np.int64)
+        third = np.empty(width, np.int64)
+        lines = np.empty((4, width))
         lo = np.empty(width)
         hi = np.empty(width)
         yx = np.empty(1 + 2 * width + width * (width - 1) // 2)
@@ -258,16 +260,42 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
                 continue                           # one sphere holds the other: no face
             rho = math.sqrt(rho2)
             ux, uy, uz, vx, vy, vz = _basis(nx, ny, nz)
-            # most hidden walls are hidden by the same bubbles as last time: tried here,
-            # in the loop (a call of _decide_one costs several times the test)
+            scale = r[i] + r[j]
+            tol = slack * scale
+            # most hidden walls are hidden by the same bubbles as last time: tried first
             if hide[0] >= 0 and _hidden_again(p, r, i, j, c, rho, slack, nx, ny, nz, ux, uy, uz,
                                               vx, vy, vz, hide, gx, gy, S, ids, yx, yy):
                 continue
-            _decide_one(p, r, i, j, d, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr, indices,
-                        slack, face_ramp, geometry, hide, q, weight, area, h_i, h_j, omega_i,
-                        omega_j, lens, dist, polar, quartic, edge_i, edge_j,
-                        gx, gy, S, ids, lo, hi, yx, yy, starts, ends, order, px, py, qx, qy,
-                        mark, stamped, nodes, weights)
+            # else from all its third bubbles (the code is inline, not in a function of its
+            # own: a call costs ~0.5 us, numba counting references to each array it passes)
+            w = _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
+                             indices, mark, stamped, third, lines, gx, gy, S, ids, hide)
+            if w < 0:
+                continue                           # one of them hides it alone
+            if w > 0:
+                empty = _meets(gx, gy, S, w, rho, tol, yx, yy)
+                if empty > 0:                      # the deepest `empty` lines leave nothing
+                    if empty <= len(hide):
+                        for h in range(empty):
+                            hide[h] = ids[h]
+                    continue
+            w = _prune(gx, gy, S, ids, w, rho, tol, px, py, qx, qy)    # the lines that bound it
+            arc = _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order)
+            covered = 0.5 * rho2 * arc
+            for l in range(w):
+                covered += 0.5 * S[l] * (hi[l] - lo[l])
+            share = min(max(covered / (math.pi * rho2), 0.0), 1.0)
+            small = min(r[i], r[j])
+            weight[q] = _smoothstep(share * rho2 / (face_ramp * small * small))
+            if geometry:
+                area[q] = share * math.pi * rho2
+                omega_i[q] = _solid_angle(S, lo, hi, w, arc, c, r[i])
+                omega_j[q] = _solid_angle(S, lo, hi, w, arc, d - c, r[j])
+                kappa = abs(r[i] - r[j]) / (r[i] * r[j])
+                polar[q], quartic[q] = _moments(S, lo, hi, w, arc, rho2)
+                lens[q] = _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights, area[q], polar[q],
+                                quartic[q])
+                edge_i[q], edge_j[q] = _edges(p, i, j, nx, ny, nz, ids, lo, hi, w)
 
 
 @nb.njit(cache=True, inline="always")
@@ -363,65 +391,46 @@ def _hidden_again(p, r, i, j, c, rho, slack, nx, ny, nz, ux, uy, uz, vx, vy, vz,
     return w > 1 and _meets(gx, gy, S, w, rho, slack * scale, yx, yy) > 0
 
 
-@nb.njit(cache=True)
-def _decide_one(p, r, i, j, d, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr, indices, slack,
-                face_ramp, geometry, hide, q, weight, area, h_i, h_j, omega_i, omega_j, lens,
-                dist, polar, quartic, edge_i, edge_j, gx, gy, S, ids, lo, hi, yx, yy, starts,
-                ends, order, px, py, qx, qy, mark, stamped, nodes, weights):
-    """decide_faces for the pair (i, j), pair q of the arrays, d apart, whose wall (c,
-    rho, the axis n and the plane's basis u, v) the last hiders did not hide: from all its third
-    bubbles. ``hide`` (HIDERS,) is rewritten: one bubble whose half-plane misses the disk,
-    or up to HIDERS whose half-planes leave nothing of it together (all -1: the wall is
-    visible, or nothing hid it). The pair's weight and geometry come cleared."""
-    rho2 = rho * rho
+@nb.njit(cache=True, inline="always")
+def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr, indices, mark,
+                 stamped, third, lines, gx, gy, S, ids, hide):
+    """The lines of the third bubbles that cut the disk of the wall of (i, j) (c, rho, the
+    axis n, the plane's basis u, v) into (gx, gy, S, ids), deepest first; returns how many,
+    or -1 where one of them hides the wall alone (then it is kept in ``hide``, else
+    ``hide`` is cleared). mark, stamped, third, lines: scratch (decide_faces)."""
     scale = r[i] + r[j]
-    tol = slack * scale
     # the third bubbles: row j's members that row i holds (marked with i, once for the
     # run of pairs of one i: the pairs come sorted by i); in order of k, as a merge
     if stamped[0] != i:
         for a in range(indptr[i], indptr[i + 1]):
             mark[indices[a]] = i
         stamped[0] = i
-    w = 0
+    found = 0
     for b in range(indptr[j], indptr[j + 1]):
         k = indices[b]
-        if mark[k] != i or k == i or k == j:
-            continue
-        g1, g2, s = _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
-        gn = math.sqrt(g1 * g1 + g2 * g2)
+        if mark[k] == i and k != i and k != j:
+            third[found] = k
+            found += 1
+    # their lines in a loop of arithmetic alone (the compiler vectorises it), tested after
+    for e in range(found):
+        g1, g2, s = _line(p, r, i, third[e], c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
+        lines[0, e], lines[1, e], lines[2, e] = g1, g2, s
+        lines[3, e] = math.sqrt(g1 * g1 + g2 * g2)
+    w = 0
+    for e in range(found):
+        k = third[e]
+        g1, g2, s, gn = lines[0, e], lines[1, e], lines[2, e], lines[3, e]
         if gn < 1e-12 * scale:                     # k on the line through i and j
             if s < 0.0:
                 _hidden_by(hide, k)
-                return
+                return -1
             continue
         dd = s / gn
         if dd <= -rho:                             # this half-plane misses the disk: hidden
             _hidden_by(hide, k)
-            return
+            return -1
         if dd < rho:
             _insert(gx, gy, S, ids, w, g1, g2, dd, gn, k)
             w += 1
     _hidden_by(hide, -1)
-    if w > 0:
-        empty = _meets(gx, gy, S, w, rho, tol, yx, yy)
-        if empty > 0:                              # the deepest `empty` lines leave nothing
-            if empty <= len(hide):
-                for h in range(empty):
-                    hide[h] = ids[h]
-            return
-    w = _prune(gx, gy, S, ids, w, rho, tol, px, py, qx, qy)    # the lines that bound the face
-    arc = _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order)
-    covered = 0.5 * rho2 * arc
-    for l in range(w):
-        covered += 0.5 * S[l] * (hi[l] - lo[l])
-    share = min(max(covered / (math.pi * rho2), 0.0), 1.0)
-    small = min(r[i], r[j])
-    weight[q] = _smoothstep(share * rho2 / (face_ramp * small * small))
-    if geometry:
-        area[q] = share * math.pi * rho2
-        omega_i[q] = _solid_angle(S, lo, hi, w, arc, c, r[i])
-        omega_j[q] = _solid_angle(S, lo, hi, w, arc, d - c, r[j])
-        kappa = abs(r[i] - r[j]) / (r[i] * r[j])
-        polar[q], quartic[q] = _moments(S, lo, hi, w, arc, rho2)
-        lens[q] = _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights, area[q], polar[q], quartic[q])
-        edge_i[q], edge_j[q] = _edges(p, i, j, nx, ny, nz, ids, lo, hi, w)
+    return w
