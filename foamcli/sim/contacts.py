@@ -119,7 +119,9 @@ class ContactFinder:
                 at = np.maximum(at, 0)                         # the new ones: decided below
                 weight = np.where(found, old_weight[at], 1.0) if len(old_key) else np.ones(len(key))
                 if geometry is not None:
-                    geometry = geometry.take(at) if len(old_key) else FaceGeometry.empty(len(key))
+                    # where every pair is decided again (a foam on the move), none is carried
+                    carry = len(old_key) and not np.all(dirty[i] | dirty[j])
+                    geometry = geometry.take(at) if carry else FaceGeometry.empty(len(key))
                     self._geometry = geometry                  # the old copy can go now
                 if self._hiders is not None and self._hiders_of is old_key and len(old_key):
                     self._hiders = self._hiders[at]            # carried with the same match

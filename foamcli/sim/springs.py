@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .forces import rest_length
-from .neighbours import OVERLAP_MARGIN
+from .neighbours import OVERLAP_MARGIN, _squared_distances
 
 SQUEEZE = 0.2                # any overlap pushes in full once squeezed this x L below its rest length
 
@@ -95,7 +95,7 @@ class SpringSet:
                      + np.max(np.abs(self.radii - self._near_r), initial=0.0))
         if self._near_p is None or drift > 0.5 * self._near_margin:
             s = self.soft
-            slack = np.linalg.norm(p[self.j[s]] - p[self.i[s]], axis=1) - self.rest[s]
+            slack = np.sqrt(_squared_distances(p, self.i.take(s), self.j.take(s))) - self.rest.take(s)
             s, slack = s[slack < self.margin], slack[slack < self.margin]
             order = np.argsort(slack, kind="stable")
             self._near_soft, self._near_slack = s[order], slack[order]
