@@ -73,6 +73,32 @@ def test_disk_kernels_match_a_polar_grid():
     assert 0.0 < share.min() and share.max() == 1.0               # cut disks, and a whole one
 
 
+def test_gently_curved_lenses_come_from_the_moments_within_their_bound():
+    """Below κ rho = LENS_SERIES a lens is the two-term series from the face's moments
+    (measure.lens_series), not the Gauss-Legendre sum: on both sides of the switch, a
+    cut disk's lens against a fine polar grid of the cap's height, within the series'
+    bound 0.375 (κ rho)⁴ below it and 1e-4 above; the two meet at the switch."""
+    from foamcli.walls.measure import LENS_SERIES
+    rho = np.ones(4)
+    G = np.array([[[1.0, 0.0], [0.0, 1.0]]] * 4)
+    S = np.array([[0.3, 0.5]] * 4)                                # a disk cut twice
+    edge = boundary(G, S, rho, 1e-9 * rho)
+    kr = np.array([0.5, 1.0 - 1e-9, 1.0 + 1e-9, 1.5]) * LENS_SERIES
+    lens = lens_volume(edge, rho, kr / rho)
+    n = 3000
+    rr = (np.arange(n) + 0.5) / n
+    tt = (np.arange(n) + 0.5) / n * 2 * np.pi
+    Rg, Tg = np.meshgrid(rr, tt, indexing="ij")
+    inside = (Rg * np.cos(Tg) <= 0.3) & (Rg * np.sin(Tg) <= 0.5)
+    dA = Rg * (1.0 / n) * (2 * np.pi / n)
+    for k, x in enumerate(kr):
+        height = x * (1 - Rg ** 2) / (np.sqrt(1 - x ** 2 * Rg ** 2) + np.sqrt(1 - x ** 2))
+        want = np.sum(inside * height * dA)
+        bound = 0.375 * x ** 4 if x < LENS_SERIES else 1e-4
+        assert lens[k] == pytest.approx(want, rel=bound + 2e-6), x
+    assert lens[1] == pytest.approx(lens[2], rel=0.375 * LENS_SERIES ** 4)   # the switch
+
+
 def test_an_enclosed_cube_cell_s_pressure_turns_its_edges_to_120_degrees():
     """Seven unit bubbles 1.1 apart on the axes: the centre's cell is a cube of half-width
     a = 0.55 inside its sphere, enclosed by six free bubbles (pressure 1/R = 1). Its
