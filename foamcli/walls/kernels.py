@@ -420,15 +420,12 @@ def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
     for e in range(found):
         k = third[e]
         g1, g2, s, gn = lines[0, e], lines[1, e], lines[2, e], lines[3, e]
-        if gn < 1e-12 * scale:                     # k on the line through i and j
-            if s < 0.0:
-                _hidden_by(hide, k)
-                return -1
-            continue
-        dd = s / gn
-        if dd <= -rho:                             # this half-plane misses the disk: hidden
+        if _misses(s, gn, rho, scale):             # its half-plane misses the disk: hidden
             _hidden_by(hide, k)
             return -1
+        if gn < 1e-12 * scale:                     # k on the line through i and j, beyond
+            continue
+        dd = s / gn
         if dd < rho:
             _insert(gx, gy, S, ids, w, g1, g2, dd, gn, k)
             w += 1
