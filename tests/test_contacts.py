@@ -5,6 +5,7 @@ import pytest
 from foamcli import build_model, simulate
 from foamcli.sim.contacts import ContactFinder
 from foamcli.sim.forces import rest_length
+from foamcli.sim.grid import pairs_within
 from foamcli.sim.neighbours import NeighbourList
 from foamcli.sim.springs import SpringSet
 from foamcli.walls.disk import face_fraction
@@ -53,6 +54,44 @@ def test_neighbour_list_finds_exactly_the_overlapping_pairs():
         assert set(zip(*got)) == set(zip(*want))
         p = p + rng.normal(0, 0.002, p.shape)
     assert finder.list_builds < 5
+
+
+def brute_force_within(p, r, skin, alive):
+    """Every pair i < j of alive bubbles with |p_j - p_i|² < (r_i + r_j + skin)², by (i, j)."""
+    i, j = np.triu_indices(len(p), 1)
+    d2 = np.zeros(len(i))
+    for c in range(3):
+        d2 += (p[j, c] - p[i, c]) ** 2
+    keep = (d2 < (r[i] + r[j] + skin) ** 2) & alive[i] & alive[j]
+    return i[keep], j[keep]
+
+
+@pytest.mark.parametrize("spread", ["foam", "outliers"])
+def test_the_grid_search_finds_exactly_the_pairs_within_reach(spread):
+    """grid.pairs_within against all pairs: the same pairs in (i, j) order, for radii of
+    three to one, some bubbles not alive, one with a NaN position and (outliers) bubbles
+    far off the foam; and the rows of chosen bubbles, each with all its partners, sorted."""
+    rng = np.random.default_rng(21)
+    n = 700
+    p = rng.uniform(-0.3, 0.3, (n, 3))
+    r = rng.uniform(0.02, 0.06, n)
+    if spread == "outliers":
+        p[:5] *= 1e4                                 # a grid by extent would be 1e12 cells
+        p[5] = p[6] + 1e-12                          # near-coincident centres
+    alive = rng.uniform(size=n) > 0.05
+    p[7] = np.nan
+    skin = 0.3 * r.max()
+    got = pairs_within(p, r, skin, alive)
+    ok = alive & np.all(np.isfinite(p), axis=1)
+    want = brute_force_within(p, r, skin, ok)
+    assert len(want[0]) > 5 * n
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+    rows = np.sort(rng.choice(np.flatnonzero(ok), 40, replace=False))
+    a, b = pairs_within(p, r, skin, alive, rows=rows)
+    both = np.concatenate([want[0] * n + want[1], want[1] * n + want[0]])
+    mine = np.isin(both // n, rows)
+    expect = np.sort(both[mine])
+    assert np.array_equal(a * n + b, expect)         # by row, each row sorted
 
 
 def test_a_few_fast_bubbles_have_their_own_pairs_listed_again():

@@ -1,6 +1,6 @@
 """Which pairs of bubbles overlap: a Verlet neighbour list (model.md §2).
 
-Pairs are found with a cKDTree and kept as candidates within r_i + r_j + skin, as
+Pairs are found on a grid of cells (grid.py) and kept as candidates within r_i + r_j + skin, as
 molecular-dynamics codes do: a bubble's pairs are listed again once it has moved a
 third of the skin (candidates). The overlapping pairs are exact at every call, and
 cheap while a foam rests (overlapping).
@@ -10,7 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from .grid import pairs_within
 
 SKIN = 0.3                   # Verlet skin, in units of the largest radius
 RELIST_FRACTION = 0.1        # more bubbles than this share moving a third of it: a new list
@@ -66,37 +67,27 @@ class NeighbourList:
                 return self._cand
             if len(fast) > RELIST_FRACTION * np.count_nonzero(alive):
                 fast = None
-        idx = np.flatnonzero(alive)
-        reach = 2.0 * float(r[idx].max()) + self.skin if len(idx) else 0.0
         if fast is None:
-            if len(idx) < 2:
-                pairs = np.zeros((0, 2), int)
-            else:
-                pairs = idx[cKDTree(p[idx]).query_pairs(reach, output_type="ndarray")]
-            self._cand = _within_reach(p, r, pairs[:, 0], pairs[:, 1], self.skin)
+            self._cand = pairs_within(p, r, self.skin, alive)
             self._list_p, self._list_r, self._list_alive = p.copy(), r.copy(), alive.copy()
             self.list_builds += 1
         else:
-            self._cand = self._relist(p, r, idx, fast, reach)
+            self._cand = self._relist(p, r, alive, fast)
             self._list_p[fast], self._list_r[fast] = p[fast], r[fast]
             self.relists += 1
         return self._cand
 
-    def _relist(self, p, r, idx, fast, reach):
+    def _relist(self, p, r, alive, fast):
         """The candidate pairs with the pairs of bubbles ``fast`` listed again at p."""
         n = len(r)
-        near = cKDTree(p[fast]).sparse_distance_matrix(cKDTree(p[idx]), reach, output_type="ndarray")
-        a, b = fast[near["i"]], idx[near["j"]]
-        a, b = np.minimum(a, b), np.maximum(a, b)
-        keep = a != b
-        i, j = _within_reach(p, r, a[keep], b[keep], self.skin)
-        fresh = np.unique(i * n + j)                    # a pair of two fast bubbles comes twice
+        a, b = pairs_within(p, r, self.skin, alive, rows=fast)
+        fresh = np.unique(np.minimum(a, b) * n + np.maximum(a, b))   # two fast ones: twice
         i, j = self._cand
         is_fast = np.zeros(n, bool)
         is_fast[fast] = True
         old = (i * n + j)[~(is_fast[i] | is_fast[j])]
         key = np.concatenate([old, fresh])
-        key.sort(kind="stable")
+        key.sort(kind="stable")                     # two sorted runs: timsort merges them
         return key // n, key % n
 
     def overlapping(self, p: np.ndarray, alive: np.ndarray, radii: np.ndarray | None = None):
@@ -154,19 +145,3 @@ def _squared_distances(p, i, j):
         d *= d
         d2 += d
     return d2
-
-
-def _within_reach(p, r, i, j, skin):
-    """The pairs (i < j) with |p_j - p_i| < r_i + r_j + skin, sorted by (i, j). One
-    coordinate at a time and sorted as one int64 key (cheaper than (m, 3) arrays and a
-    lexsort)."""
-    d2 = _squared_distances(p, i, j)
-    reach = r.take(i)
-    reach += r.take(j)
-    reach += skin
-    reach *= reach
-    keep = d2 < reach
-    n = len(r)
-    key = i[keep].astype(np.int64) * n + j[keep]
-    key.sort()
-    return key // n, key % n

@@ -1,0 +1,133 @@
+"""The neighbour list's search (neighbours.py), compiled (numba): the pairs of bubbles
+within r_i + r_j + skin of each other, from a grid of cells.
+
+Bubbles are binned into cubes and sorted by cell (x, then y, then z). Each bubble looks
+through the box its own reach r_i + r_max + skin can touch: in each column (x, y) of
+cells the run of z cells it needs is found by binary search in the sorted cells, so the
+grid costs nothing where there are no bubbles (one that flew off does not blow it up) and
+a small bubble searches a small box. A bubble's row comes out sorted: the pairs are in
+(i, j) order with no sort of them all (the cKDTree's query_pairs, which this replaces,
+gave ~1,000,000 pairs of a moving 10,000-bubble foam in no order, for a filter and a sort
+that cost 3x the query).
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from ..parallel import threads
+
+CELL_SHARE = 0.5     # a cell's side, x the median bubble's reach 2 r + skin
+ROUNDING = 1e-9      # x the coordinates' size: a search box's pad against rounding
+COLUMNS_PER_BUBBLE = 8   # the table of columns has at most this many per bubble
+
+
+def pairs_within(p: np.ndarray, r: np.ndarray, skin: float, alive: np.ndarray,
+                 rows: np.ndarray | None = None):
+    """Pairs (i, j) of alive bubbles with |p_j - p_i|² < (r_i + r_j + skin)², compared
+    as neighbours._squared_distances would compute them; p (n, 3), r (n,). Without ``rows``: every
+    such pair with i < j, sorted by (i, j). With ``rows`` (indices, sorted): the pairs
+    (a, b) of each bubble a of them with every other b, by a, each row sorted (a pair of
+    two such bubbles comes twice). int64 arrays."""
+    live = np.flatnonzero(alive & np.all(np.isfinite(p), axis=1))   # NaN overlaps nothing
+    if len(live) < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    q = np.ascontiguousarray(p[live])
+    lo = q.min(axis=0)
+    reach = 2.0 * r[live] + skin
+    side = max(CELL_SHARE * float(np.median(reach)), 1e-300)
+    cell = np.floor((q - lo) / side).astype(np.int64)
+    # columns (x, y) in a table, clamped to a few per bubble: clamping keeps the order, so
+    # a search box's clamped columns still hold every bubble in it (far-off ones share the
+    # outer columns, found as far as a search reaches them)
+    width = int(np.sqrt(COLUMNS_PER_BUBBLE * len(live))) + 1
+    cx, cy = (np.minimum(cell[:, c], width - 1) for c in (0, 1))
+    shape = (int(cx.max()) + 1, int(cy.max()) + 1)
+    column = cx * shape[1] + cy
+    order = np.lexsort((cell[:, 2], column))
+    first = np.searchsorted(column[order], np.arange(shape[0] * shape[1] + 1))
+    upper = rows is None
+    rows = live if upper else np.asarray(rows, np.int64)
+    pad = ROUNDING * (float(np.abs(q).max()) + float(np.abs(lo).max()) + float(reach.max()))
+    args = (np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(r, dtype=float),
+            float(skin), rows, lo, side, float(r[live].max()), pad, shape[0], shape[1], first,
+            np.ascontiguousarray(cell[order, 2]), live[order], np.ascontiguousarray(q[order].T),
+            np.ascontiguousarray(r[live[order]]), upper)
+    counts = np.zeros(len(rows), np.int64)
+    _search(*args, counts, counts, np.zeros(0, np.int64), 4 * threads())
+    start = np.zeros(len(rows), np.int64)
+    np.cumsum(counts[:-1], out=start[1:])
+    j = np.empty(int(counts.sum()), np.int64)
+    _search(*args, counts, start, j, 4 * threads())
+    return np.repeat(rows, counts), j
+
+
+@nb.njit(cache=True, inline="always")
+def _first_at_or_after(cz, lo, hi, z):
+    """The first s in [lo, hi) with cz[s] >= z (cz sorted there)."""
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if cz[mid] < z:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@nb.njit(cache=True, inline="always")
+def _cell_range(x, box, lo, side, width):
+    """The cells [c0, c1] of coordinate x +- box, clamped to [0, width)."""
+    c0 = math.floor((x - box - lo) / side)
+    c1 = math.floor((x + box - lo) / side)
+    return min(max(c0, 0), width - 1), min(max(c1, 0), width - 1)
+
+
+@nb.njit(cache=True, parallel=True)
+def _search(p, r, skin, rows, lo, side, rmax, pad, nx, ny, first, cz, ids, at_p, at_r, upper,
+            counts, start, out, parts):
+    """For each bubble a = rows[t]: its partners b (b > a where ``upper``) within
+    r_a + r_b + skin, counted into counts[t] where ``out`` is empty, else written to
+    out[start[t]:] and sorted. The bubbles ``ids`` by column (x, y) of an nx x ny table,
+    column c's from first[c] to first[c + 1], by their z cells cz; at_p (3, m), at_r (m,):
+    their positions and radii in that order (read in turn, not from all over p)."""
+    parts = max(1, min(len(rows), parts))
+    for part in nb.prange(parts):
+        for t in range(part * len(rows) // parts, (part + 1) * len(rows) // parts):
+            a = rows[t]
+            box = r[a] + rmax + skin + pad
+            x0, x1 = _cell_range(p[a, 0], box, lo[0], side, nx)
+            y0, y1 = _cell_range(p[a, 1], box, lo[1], side, ny)
+            z0 = math.floor((p[a, 2] - box - lo[2]) / side)
+            z1 = math.floor((p[a, 2] + box - lo[2]) / side)
+            pax, pay, paz, ra = p[a, 0], p[a, 1], p[a, 2], r[a]
+            found = 0
+            at = start[t]
+            for x in range(x0, x1 + 1):
+                for y in range(y0, y1 + 1):
+                    c = x * ny + y
+                    end = first[c + 1]
+                    s = _first_at_or_after(cz, first[c], end, z0)
+                    while s < end and cz[s] <= z1:
+                        b = ids[s]
+                        if b == a or (upper and b < a):
+                            s += 1
+                            continue
+                        # in the order of neighbours._squared_distances: x, y, then z
+                        dx = at_p[0, s] - pax
+                        dy = at_p[1, s] - pay
+                        dz = at_p[2, s] - paz
+                        d2 = dx * dx
+                        d2 += dy * dy
+                        d2 += dz * dz
+                        reach = ra + at_r[s] + skin          # r_i + r_j: the same either way
+                        if d2 < reach * reach:
+                            if len(out):
+                                out[at + found] = b
+                            found += 1
+                        s += 1
+            if len(out):
+                out[at:at + found].sort()
+            else:
+                counts[t] = found
