@@ -123,6 +123,26 @@ def test_an_enclosed_cube_cell_s_pressure_turns_its_edges_to_120_degrees():
     np.testing.assert_allclose(geo.area[centre], 4 * a * a, rtol=1e-9)
 
 
+def test_enclosed_pressures_by_cg_from_any_start_are_the_direct_solve_s(monkeypatch):
+    """The enclosed cells' pressures (walls/cells.pressures) by conjugate gradients — as
+    large foams solve them — from 1/R and from the last step's pressures (a warm start,
+    here the answer disturbed by 1e-3), against the direct solve of small foams."""
+    import foamcli.walls.cells as wc
+    p, r, i, j = random_cluster(80, 2, spread=0.07)
+    _, geo = face_geometry(p, r, i, j)
+    alive = np.ones(len(r), bool)
+    direct = cells(r, alive, i, j, geo).pressure
+    enclosed = direct != 1.0 / r
+    assert np.count_nonzero(enclosed) >= 5
+    monkeypatch.setattr(wc, "DIRECT_PRESSURES", 0)
+    cold = cells(r, alive, i, j, geo).pressure
+    near = direct * (1.0 + 1e-3 * np.random.default_rng(0).uniform(-1, 1, len(r)))
+    warm = cells(r, alive, i, j, geo, pressure_start=near).pressure
+    for got in (cold, warm):
+        np.testing.assert_allclose(got, direct, rtol=1e-9)
+        assert np.array_equal(got[~enclosed], direct[~enclosed])
+
+
 @pytest.mark.parametrize("curved", [False, True], ids=["flat", "curved"])
 @pytest.mark.parametrize("seed", range(2))
 def test_cell_volumes_match_monte_carlo(seed, curved):

@@ -137,7 +137,7 @@ def plateau_edges(length, angle):
     return np.sum(length * (angle - np.pi / 3.0), axis=-1)
 
 
-def pressures(R, weight, i, j, area, edge_i, edge_j) -> np.ndarray:
+def pressures(R, weight, i, j, area, edge_i, edge_j, start=None) -> np.ndarray:
     """Each cell's pressure in curvature units P = Δp / 4γ, (n,) 1/m, for cells with
     sphere radii R (n,), free weights ``weight`` (free_weight) and faces (i, j) of areas
     ``area`` with their plateau_edges sums edge_i, edge_j (faces with area only).
@@ -152,7 +152,9 @@ def pressures(R, weight, i, j, area, edge_i, edge_j) -> np.ndarray:
     (the cube Bubble Show's centre: κ = π / 12a over faces of half-width a, within 1% of
     the 15° that each face turns at its edges). A cell between is tied to 1/R by its
     free weight s: the rows s/(1 - s) Ā_i (P_i - 1/R_i) join its equation, a symmetric
-    positive definite system (a graph Laplacian over the enclosed cells)."""
+    positive definite system (a graph Laplacian over the enclosed cells). ``start`` (n,):
+    pressures to start the iteration from (the last step's: where few walls changed, CG
+    has little left to do), else 1/R."""
     n = len(R)
     P = 1.0 / R
     total = np.bincount(i, area, n) + np.bincount(j, area, n)
@@ -178,7 +180,8 @@ def pressures(R, weight, i, j, area, edge_i, edge_j) -> np.ndarray:
         return P
     # conjugate gradients, Jacobi-preconditioned (a direct solve fills in: ~1 s at 10,000)
     diag = total[u] + tie
-    x, _ = spla.cg(A, rhs, x0=P[u], rtol=PRESSURE_RTOL, maxiter=10 * len(u),
+    x0 = P[u] if start is None or len(start) != n else np.where(np.isfinite(start[u]), start[u], P[u])
+    x, _ = spla.cg(A, rhs, x0=x0, rtol=PRESSURE_RTOL, maxiter=10 * len(u),
                    M=sp.diags(1.0 / diag))
     P[u] = x
     return P
@@ -196,11 +199,13 @@ class Cells:
 
 
 def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
-          faces: FaceGeometry, overlapping: np.ndarray | None = None, curved: bool = True) -> Cells:
+          faces: FaceGeometry, overlapping: np.ndarray | None = None, curved: bool = True,
+          pressure_start: np.ndarray | None = None) -> Cells:
     """The cells of bubbles with sphere radii ``radii`` (n,), from the FaceGeometry of
     every wall of theirs (pairs i, j). ``overlapping`` (n,) bool: bubbles that overlap
     some other (default: those with a pair); one with no face among them has its whole
-    cell cut away. ``curved=False``: every wall flat."""
+    cell cut away. ``curved=False``: every wall flat. ``pressure_start``: where the
+    enclosed cells' pressures start from (pressures)."""
     n = len(radii)
     R = np.asarray(radii, float)
     if overlapping is None:
@@ -223,7 +228,8 @@ def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
     caps = np.zeros((m, 2))
     share = free / (4.0 * np.pi * R ** 2)
     weight = free_weight(share)
-    P = pressures(R, weight, i, j, f.area, f.edge_i, f.edge_j) if curved else 1.0 / R
+    P = (pressures(R, weight, i, j, f.area, f.edge_i, f.edge_j, pressure_start) if curved
+         else 1.0 / R)
     lens = np.zeros(n)
     if curved:
         kappa, rim2, gain = _caps(R, weight, free_weight(share, RIM_SHARE), P, i, j, f)
