@@ -126,3 +126,25 @@ def film_angles(c1, r1, c2, r2, wall_kappa):
     def angle(p, q):
         return float(np.degrees(np.arccos(np.clip(p @ q, -1.0, 1.0))))
     return angle(t1, tw), angle(t2, tw), angle(t1, t2)
+
+
+def numpy_caps(R, weight, rim_weight, P, i, j, f):
+    """walls/cellpass.cap_pass in numpy, for the faces (i, j) of FaceGeometry f (faces
+    with area only): their curvatures, rims² and lenses, (b,) each (the test's oracle)."""
+    from foamcli.walls.cells import MAX_BEND
+    from foamcli.walls.measure import lens_series
+
+    rho2 = np.maximum(R[i] ** 2 - f.h_i ** 2, 0.0)
+    rim = np.minimum(rim_weight[i], rim_weight[j])
+    rim2 = rim * rho2 + (1.0 - rim) * f.area / np.pi
+    laplace = (R[j] - R[i]) / (R[i] * R[j])            # signed like kappa
+    # a free wall keeps its Laplace cap (|κ_L| rho < 1 always); others bend at most MAX_BEND
+    bound = np.maximum(MAX_BEND / np.maximum(np.sqrt(np.maximum(rho2, rim2)), 1e-300), np.abs(laplace))
+    kappa = np.clip(P[i] - P[j], -bound, bound)
+    t = np.minimum(weight[i], weight[j])
+    lens = (lens_series(kappa, rho2, f.area, f.polar, f.quartic)
+            + t * (np.sign(laplace) * f.lens - lens_series(laplace, rho2, f.area, f.polar, f.quartic)))
+    k2 = kappa * kappa
+    shift = (rim2 - rho2) * kappa / (np.sqrt(np.maximum(1.0 - k2 * rho2, 0.0))
+                                     + np.sqrt(np.maximum(1.0 - k2 * rim2, 0.0)))
+    return kappa, rim2, lens + f.area * shift

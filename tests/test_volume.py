@@ -17,7 +17,7 @@ from foamcli.walls.disk import boundary, face_fraction, lens_volume, moments, so
 from foamcli.walls.faces import face_geometry
 from foamcli.walls.frame import frame_walls
 from conftest import ROOT, foamsim, scene
-from shapes import film_angles, monte_carlo_cells
+from shapes import film_angles, monte_carlo_cells, numpy_caps
 
 with open(os.path.join(ROOT, "tests", "references", "evolver.json")) as fh:
     EVOLVER = json.load(fh)
@@ -121,6 +121,43 @@ def test_an_enclosed_cube_cell_s_pressure_turns_its_edges_to_120_degrees():
     np.testing.assert_allclose(got.caps[centre, 0], np.pi / (12 * a), rtol=1e-6)   # bulging out
     np.testing.assert_allclose(got.caps[centre, 1], 4 * a * a / np.pi, rtol=1e-9)
     np.testing.assert_allclose(geo.area[centre], 4 * a * a, rtol=1e-9)
+
+
+def test_the_compiled_cell_passes_are_numpy_s():
+    """walls/cellpass.py (the faces' sums, caps and Jacobian layout) against the same
+    formulas in numpy (tests/shapes.numpy_caps, bincounts, a COO matrix), on a crowded
+    cluster with enclosed cells: to 1e-12, and the Jacobian's rows sorted."""
+    import scipy.sparse as sp
+    from foamcli.walls.cells import NEAR_COINCIDENT, RIM_SHARE, free_weight
+    p, r, i, j = random_cluster(80, 2, spread=0.07)
+    n = len(r)
+    _, geo = face_geometry(p, r, i, j)
+    got = cells(r, np.ones(n, bool), i, j, geo)
+    on = np.flatnonzero(geo.area > 0)
+    f, a, b = geo.take(on), i[on], j[on]
+    outside = np.zeros(n, bool)
+    outside[a[f.h_i <= 0]] = outside[b[f.h_j <= 0]] = True
+    free = np.clip(r ** 2 * (4 * np.pi * ~outside - np.bincount(a, f.omega_i, n)
+                             - np.bincount(b, f.omega_j, n)), 0, 4 * np.pi * r ** 2)
+    cut_away = np.isin(np.arange(n), np.r_[i, j]) & ~np.isin(np.arange(n), np.r_[a, b])
+    assert cut_away.any()                                         # a cell cut away among them
+    free[cut_away] = 0.0
+    np.testing.assert_allclose(got.free_area, free, rtol=1e-12, atol=1e-18)
+    share = free / (4 * np.pi * r ** 2)
+    assert np.count_nonzero(share < 0.1) >= 5                     # enclosed cells among them
+    kappa, rim2, gain = numpy_caps(r, free_weight(share), free_weight(share, RIM_SHARE),
+                                   got.pressure, a, b, f)
+    np.testing.assert_allclose(got.caps[on], np.c_[kappa, rim2], rtol=1e-12, atol=1e-15)
+    assert not got.caps[np.setdiff1d(np.arange(len(i)), on)].any()
+    cones = np.bincount(a, f.h_i * f.area, n) + np.bincount(b, f.h_j * f.area, n)
+    volume = np.where(cut_away, 0.0, (r * free + cones) / 3 + np.bincount(a, gain, n) - np.bincount(b, gain, n))
+    np.testing.assert_allclose(got.volume, volume, rtol=1e-12)
+    off = f.area / (2 * np.maximum(f.d, NEAR_COINCIDENT * (r[a] + r[b])))
+    diag = free / (2 * r) + np.bincount(a, off, n) + np.bincount(b, off, n)
+    J = sp.coo_matrix((np.r_[-off, -off, diag], (np.r_[a, b, np.arange(n)], np.r_[b, a, np.arange(n)])),
+                      (n, n)).toarray()
+    np.testing.assert_allclose(got.jacobian.toarray(), J, rtol=1e-12, atol=1e-18)
+    assert got.jacobian.has_sorted_indices
 
 
 def test_enclosed_pressures_by_cg_from_any_start_are_the_direct_solve_s(monkeypatch):

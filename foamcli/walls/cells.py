@@ -16,7 +16,7 @@ meeting both at Plateau's angles. A cell enclosed by others has no free sphere, 
 sphere radius (a weight of the power diagram) says nothing of its pressure: that comes
 from its edges (pressures: Plateau's 120° where its flat faces meet at their dihedral
 angles, through the cell's mean width), and its caps pass through the circle of each
-face's own area (_caps). Cells between the two are mixed by their free share
+face's own area (cellpass.cap_pass). Cells between the two are mixed by their free share
 (free_weight). The cube Bubble Show's enclosed centre then has the walls of Surface
 Evolver's, radius 3.09 free radii, and its face middles within 0.3% of Evolver's
 (flat, they sat 7% short; tests/test_volume.py).
@@ -37,8 +37,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .cellpass import cap_pass, face_sums, symmetric_csr
 from .disk import CHUNK, Boundary, _area_share, boundary, lens_volume, moments, solid_angle
-from .measure import lens_series
 
 
 NEAR_COINCIDENT = 1e-3      # x (R_i + R_j): below this distance a wall's derivative is capped
@@ -137,10 +137,11 @@ def plateau_edges(length, angle):
     return np.sum(length * (angle - np.pi / 3.0), axis=-1)
 
 
-def pressures(R, weight, i, j, area, edge_i, edge_j, start=None) -> np.ndarray:
+def pressures(R, weight, i, j, area, total, edges, start=None) -> np.ndarray:
     """Each cell's pressure in curvature units P = Δp / 4γ, (n,) 1/m, for cells with
     sphere radii R (n,), free weights ``weight`` (free_weight) and faces (i, j) of areas
-    ``area`` with their plateau_edges sums edge_i, edge_j (faces with area only).
+    ``area`` (faces with area only); each cell's faces' total area and plateau_edges sum,
+    (n,) (cellpass.face_sums).
 
     A free cell's is its sphere's, 1/R. An enclosed cell's comes from its edges, by the
     mean width of a convex body: a polyhedron's, ½ Σ_e L_e (π - φ_e), is kept by the
@@ -157,7 +158,6 @@ def pressures(R, weight, i, j, area, edge_i, edge_j, start=None) -> np.ndarray:
     has little left to do), else 1/R."""
     n = len(R)
     P = 1.0 / R
-    total = np.bincount(i, area, n) + np.bincount(j, area, n)
     unknown = (weight < 1.0) & (total > 0.0)
     if not unknown.any():
         return P
@@ -165,16 +165,14 @@ def pressures(R, weight, i, j, area, edge_i, edge_j, start=None) -> np.ndarray:
     where = np.full(n, -1)
     where[u] = np.arange(len(u))
     tie = (weight[u] / (1.0 - weight[u]) + 1e-9) * total[u]
-    rhs = 0.25 * (np.bincount(i, edge_i, n) + np.bincount(j, edge_j, n))[u] + tie * P[u]
+    rhs = 0.25 * edges[u] + tie * P[u]
     inner = unknown[i] & unknown[j]
     # the faces to known pressures move to the right-hand side
     i_only, j_only = unknown[i] & ~unknown[j], unknown[j] & ~unknown[i]
     rhs += (np.bincount(where[i[i_only]], (area * P[j])[i_only], len(u))
             + np.bincount(where[j[j_only]], (area * P[i])[j_only], len(u)))
     a, b, w = where[i[inner]], where[j[inner]], area[inner]
-    A = sp.csr_matrix((np.concatenate([-w, -w, total[u] + tie]),
-                       (np.concatenate([a, b, np.arange(len(u))]), np.concatenate([b, a, np.arange(len(u))]))),
-                      shape=(len(u), len(u)))
+    A = sp.csr_matrix(symmetric_csr(len(u), a, b, -w, total[u] + tie)[::-1], shape=(len(u), len(u)))
     if len(u) <= DIRECT_PRESSURES:
         P[u] = spla.spsolve(A.tocsc(), rhs)
         return P
@@ -213,67 +211,26 @@ def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
         overlapping[i] = overlapping[j] = True
     m = len(i)
     on = np.flatnonzero(faces.area > 0.0)        # indices: cheaper to gather than a mask
-    i, j, f = i.take(on), j.take(on), faces.take(on)
-    has_face = np.zeros(n, bool)
-    has_face[i] = has_face[j] = True
+    f = faces
+    i_on, j_on = i.take(on), j.take(on)
+    has_face, outside, omega, cones, total, edges = face_sums(
+        n, i_on, j_on, on, f.area, f.h_i, f.h_j, f.omega_i, f.omega_j, f.edge_i, f.edge_j)
     # the centre is inside the cell when it is on its own side of every face
-    outside = np.zeros(n, bool)
-    outside[i[f.h_i <= 0.0]] = True
-    outside[j[f.h_j <= 0.0]] = True
-    omega = np.bincount(i, f.omega_i, n) + np.bincount(j, f.omega_j, n)
     free = R ** 2 * (4.0 * np.pi * ~outside - omega)
     cut_away = overlapping & ~has_face            # every wall hidden: no cell at all
     free = np.where(cut_away, 0.0, np.clip(free, 0.0, 4.0 * np.pi * R ** 2))
-    cones = np.bincount(i, f.h_i * f.area, n) + np.bincount(j, f.h_j * f.area, n)
-    caps = np.zeros((m, 2))
     share = free / (4.0 * np.pi * R ** 2)
     weight = free_weight(share)
-    P = (pressures(R, weight, i, j, f.area, f.edge_i, f.edge_j, pressure_start) if curved
-         else 1.0 / R)
-    lens = np.zeros(n)
+    P = 1.0 / R
     if curved:
-        kappa, rim2, gain = _caps(R, weight, free_weight(share, RIM_SHARE), P, i, j, f)
-        caps[on, 0], caps[on, 1] = kappa, rim2
-        # the lens goes to the cell of the higher pressure (the wall bulges out of it)
-        lens = np.bincount(i, gain, n) - np.bincount(j, gain, n)
+        P = pressures(R, weight, i_on, j_on, f.area.take(on), total, edges, pressure_start)
+    caps = np.zeros((m, 2))
+    # each face's cap and lens, and its coupling in the Jacobian
+    lens, off = cap_pass(R, weight, free_weight(share, RIM_SHARE), P, i_on, j_on, on, f.area,
+                         f.h_i, f.d, f.lens, f.polar, f.quartic, curved, NEAR_COINCIDENT,
+                         MAX_BEND, caps)
     volume = np.where(cut_away, 0.0, (R * free + cones) / 3.0 + lens) * alive
-    # nearly coincident centres move their wall without bound (c = Δw / 2d): cap that
-    off = f.area / (2.0 * np.maximum(f.d, NEAR_COINCIDENT * (R[i] + R[j])))
-    diag = free / (2.0 * R) + np.bincount(i, off, n) + np.bincount(j, off, n)
-    jac = sp.csr_matrix((np.concatenate([-off, -off, diag]),
-                         (np.concatenate([i, j, np.arange(n)]), np.concatenate([j, i, np.arange(n)]))),
-                        shape=(n, n))
+    diag = free / (2.0 * R) + np.bincount(i_on, off, n) + np.bincount(j_on, off, n)
+    indptr, indices, data = symmetric_csr(n, i_on, j_on, -off, diag)
+    jac = sp.csr_matrix((data, indices, indptr), shape=(n, n))
     return Cells(volume, free, jac, P, caps)
-
-
-def _caps(R, weight, rim_weight, P, i, j, f: FaceGeometry):
-    """The faces' (i, j) caps: curvature κ = P_i - P_j, the squared radius of the circle
-    their spheres pass through, and their lenses, (b,) each.
-
-    A cap through the circle where the two spheres cross (radius rho) has the lens
-    ∫∫ (sqrt(1/κ² - r²) - sqrt(1/κ² - rho²)) dA ≈ κ (rho² A - ∫∫r²)/2 + κ³ (rho⁴ A - ∫∫r⁴)/8
-    over the face, from its moments (within 1.3% to κ rho = 0.5); at the Laplace curvature
-    κ_L (a free wall's) the kernel measured it exactly, and the difference is added as far
-    as the wall is free (t, the smaller free weight of its cells). Between free cells the
-    cap meets both spheres there, at Plateau's angles. A face with only edges to other
-    walls has no sphere to meet: its cap passes through the circle of the face's own area,
-    a² = A/π (the mean of r² over the angle round the face: ∮ r² dθ = 2A), which moves the
-    same sphere along its axis by sqrt(1/κ² - rho²) - sqrt(1/κ² - a²): a constant over the
-    face, the lens less A times it. The circle is mixed by the smaller rim weight of the
-    wall's cells (free_weight over RIM_SHARE): only nearly enclosed cells' faces take the
-    face's own circle, as their arcs on the spheres' circle are short (a cap through a
-    smaller circle dips below the plane there, out of the balls)."""
-    rho2 = np.maximum(R[i] ** 2 - f.h_i ** 2, 0.0)
-    rim = np.minimum(rim_weight[i], rim_weight[j])
-    rim2 = rim * rho2 + (1.0 - rim) * f.area / np.pi
-    laplace = (R[j] - R[i]) / (R[i] * R[j])            # signed like kappa
-    # a free wall keeps its Laplace cap (|κ_L| rho < 1 always); others bend at most MAX_BEND
-    bound = np.maximum(MAX_BEND / np.maximum(np.sqrt(np.maximum(rho2, rim2)), 1e-300), np.abs(laplace))
-    kappa = np.clip(P[i] - P[j], -bound, bound)
-    t = np.minimum(weight[i], weight[j])
-    lens = (lens_series(kappa, rho2, f.area, f.polar, f.quartic)
-            + t * (np.sign(laplace) * f.lens - lens_series(laplace, rho2, f.area, f.polar, f.quartic)))
-    k2 = kappa * kappa
-    shift = (rim2 - rho2) * kappa / (np.sqrt(np.maximum(1.0 - k2 * rho2, 0.0))
-                                     + np.sqrt(np.maximum(1.0 - k2 * rim2, 0.0)))
-    return kappa, rim2, lens + f.area * shift
