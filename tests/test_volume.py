@@ -163,7 +163,8 @@ def test_the_compiled_cell_passes_are_numpy_s():
 def test_enclosed_pressures_by_cg_from_any_start_are_the_direct_solve_s(monkeypatch):
     """The enclosed cells' pressures (walls/cells.pressures) by conjugate gradients — as
     large foams solve them — from 1/R and from the last step's pressures (a warm start,
-    here the answer disturbed by 1e-3), against the direct solve of small foams."""
+    here the answer disturbed by 1e-3), against the direct solve of small foams, to CG's
+    tolerance."""
     import foamcli.walls.cells as wc
     p, r, i, j = random_cluster(80, 2, spread=0.07)
     _, geo = face_geometry(p, r, i, j)
@@ -175,8 +176,8 @@ def test_enclosed_pressures_by_cg_from_any_start_are_the_direct_solve_s(monkeypa
     cold = cells(r, alive, i, j, geo).pressure
     near = direct * (1.0 + 1e-3 * np.random.default_rng(0).uniform(-1, 1, len(r)))
     warm = cells(r, alive, i, j, geo, pressure_start=near).pressure
-    for got in (cold, warm):
-        np.testing.assert_allclose(got, direct, rtol=1e-9)
+    for got in (cold, warm):                # CG's tolerance, times the system's condition
+        np.testing.assert_allclose(got, direct, rtol=100 * wc.PRESSURE_RTOL)
         assert np.array_equal(got[~enclosed], direct[~enclosed])
 
 

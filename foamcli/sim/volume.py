@@ -83,7 +83,8 @@ class VolumeSolver:
             # huge and wrong (the bubbles would have to move first). Each cell is made as
             # stiff as if DAMPING of its sphere were free (Levenberg-Marquardt): the
             # differences are solved, the level follows as the foam moves
-            A = cells.jacobian[idx][:, idx] + sp.diags(DAMPING * 2.0 * np.pi * R[idx])
+            sub = cells.jacobian if len(idx) == len(R) else cells.jacobian[idx][:, idx]
+            A = sub + sp.diags(DAMPING * 2.0 * np.pi * R[idx])
             b = (self.v0 - cells.volume)[idx]
             inv = 1.0 / np.maximum(A.diagonal(), 1e-300)
             with np.errstate(all="ignore"):

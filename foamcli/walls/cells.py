@@ -45,7 +45,7 @@ NEAR_COINCIDENT = 1e-3      # x (R_i + R_j): below this distance a wall's deriva
 FREE_SHARE = 0.1            # a cell's pressure is its sphere's from this share of free sphere on
 RIM_SHARE = 0.01            # its walls' caps pass through the spheres' circle from this share on
 DIRECT_PRESSURES = 2000     # up to this many enclosed cells, their pressures by a direct solve
-PRESSURE_RTOL = 1e-12      # the enclosed cells' pressures: looser, the lenses jitter with CG's iteration count (a foam never settles)
+PRESSURE_RTOL = 1e-9       # the enclosed cells' pressures (CG from the last ones: a cell at rest keeps its own)
 MAX_BEND = 0.7              # no cap but a Laplace one bends more than κ x (its circles' radius)
 
 
