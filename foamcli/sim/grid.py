@@ -8,7 +8,8 @@ grid costs nothing where there are no bubbles (one that flew off does not blow i
 a small bubble searches a small box. A bubble's row comes out sorted: the pairs are in
 (i, j) order with no sort of them all (the cKDTree's query_pairs, which this replaces,
 gave ~1,000,000 pairs of a moving 10,000-bubble foam in no order, for a filter and a sort
-that cost 3x the query).
+that cost 3x the query). And the pass over the candidates that finds which overlap
+(overlap_pass), one loop instead of a dozen numpy passes over ~500,000 pairs.
 """
 from __future__ import annotations
 
@@ -131,3 +132,45 @@ def _search(p, r, skin, rows, lo, side, rmax, pad, nx, ny, first, cz, ids, at_p,
                 out[at:at + found].sort()
             else:
                 counts[t] = found
+
+
+@nb.njit(cache=True)
+def overlap_pass(p, r, i, j, margin):
+    """Of the candidate pairs (i, j): keep (m,) bool, which overlap (|p_j - p_i| < r_i +
+    r_j, the distance as neighbours._squared_distances computes it); the pairs kept, (i,
+    j) each; and the candidates within ``margin`` of touching, by index, with their |gap|
+    (in the order of the candidates)."""
+    m = len(i)
+    keep = np.empty(m, np.bool_)
+    gap = np.empty(m)
+    kept = 0
+    near = 0
+    for t in range(m):
+        a, b = i[t], j[t]
+        dx = p[b, 0] - p[a, 0]
+        dy = p[b, 1] - p[a, 1]
+        dz = p[b, 2] - p[a, 2]
+        d2 = dx * dx
+        d2 += dy * dy
+        d2 += dz * dz
+        g = math.sqrt(d2) - (r[a] + r[b])
+        gap[t] = g
+        keep[t] = g < 0.0
+        kept += keep[t]
+        near += abs(g) < margin
+    ki = np.empty(kept, i.dtype)
+    kj = np.empty(kept, j.dtype)
+    close = np.empty(near, np.int64)
+    slack = np.empty(near)
+    kept = 0
+    near = 0
+    for t in range(m):
+        if keep[t]:
+            ki[kept] = i[t]
+            kj[kept] = j[t]
+            kept += 1
+        if abs(gap[t]) < margin:
+            close[near] = t
+            slack[near] = abs(gap[t])
+            near += 1
+    return keep, ki, kj, close, slack

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grid import pairs_within
+from .grid import overlap_pass, pairs_within
 
 SKIN = 0.3                   # Verlet skin, in units of the largest radius
 RELIST_FRACTION = 0.1        # more bubbles than this share moving a third of it: a new list
@@ -104,13 +104,10 @@ class NeighbourList:
         drift2 = (np.max(_drift2(p, ov.p, r, ov.r), initial=0.0)
                   if ov is not None and ov.candidates is self._cand else np.inf)
         if drift2 > (0.5 * margin) ** 2:
-            touch = r[i] + r[j]
-            gap = np.sqrt(_squared_distances(p, i, j)) - touch
-            keep = gap < 0.0
-            near = np.flatnonzero(np.abs(gap) < margin)
-            near = near[np.argsort(np.abs(gap[near]))]           # nearest to touching first
-            self._overlap = _OverlapPass(self._cand, p.copy(), r.copy(), keep, near,
-                                         np.abs(gap[near]), (i[keep], j[keep]))
+            keep, ki, kj, near, slack = overlap_pass(p, r, i, j, margin)
+            order = np.argsort(slack)                            # nearest to touching first
+            self._overlap = _OverlapPass(self._cand, p.copy(), r.copy(), keep, near[order],
+                                         slack[order], (ki, kj))
             return self._overlap.pairs
         # a gap changes by at most the two ends' drifts
         k = int(np.searchsorted(ov.slack, 2.0 * np.sqrt(drift2), side="right"))
