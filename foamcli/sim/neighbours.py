@@ -1,8 +1,8 @@
 """Which pairs of bubbles overlap: a Verlet neighbour list (model.md §2).
 
-Pairs are found on a grid of cells (grid.py) and kept as candidates within r_i + r_j + skin, as
-molecular-dynamics codes do: a bubble's pairs are listed again once it has moved a
-third of the skin (candidates). The overlapping pairs are exact at every call, and
+Pairs are found on a grid of cells (grid.py) and kept as candidates within
+r_i + r_j + skin, as molecular-dynamics codes do: a bubble's pairs are listed again once
+it has moved a third of the skin (candidates). The overlapping pairs are exact at every call, and
 cheap while a foam rests (overlapping).
 """
 from __future__ import annotations
