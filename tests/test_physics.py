@@ -261,32 +261,6 @@ def test_threaded_products_equal_the_matrix():
     assert np.allclose(plain, threaded, rtol=1e-12, atol=1e-12 * np.abs(plain).max())
 
 
-def test_work_split_over_threads_builds_the_same_system(monkeypatch):
-    """From PARALLEL_MIN_ITEMS on, the spring geometry, the spring blocks, their sums per
-    bubble and their placing in the matrix run in parts on several threads
-    (foamcli/parallel.in_parts): the system must be the very same, bit for bit."""
-    from foamcli import parallel
-    model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
-    state = initial_state(model)
-    A1, b1, d1 = FoamSolver(model).build_system(state)
-    calls = []
-    split = parallel.in_parts
-
-    def counted(fn, m):
-        calls.append(m)
-        split(fn, m)
-    monkeypatch.setattr(parallel, "PARALLEL_MIN_ITEMS", 1)
-    monkeypatch.setattr(parallel, "threads", lambda: 3)          # uneven parts, any machine
-    for module in ("forces", "system", "solver"):
-        monkeypatch.setattr(f"foamcli.sim.{module}.in_parts", counted)
-    A2, b2, d2 = FoamSolver(model).build_system(state)
-    assert len(calls) >= 4 and min(calls) > 3                     # really split, in 3 parts
-    assert A1.nnz > 9 * 300
-    np.testing.assert_array_equal(A1.toarray(), A2.toarray())
-    np.testing.assert_array_equal(b1, b2)
-    np.testing.assert_array_equal(d1, d2)
-
-
 def test_cg_start_from_past_solutions():
     """PastSolutions: the start is never further from the answer (in A's norm) than the
     base, and a change that lies in the span of the past ones is found at once."""

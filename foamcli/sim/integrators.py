@@ -30,7 +30,7 @@ class SymplecticEuler:
     divergence_hint = "integrator: backward-euler (explicit Euler is unstable this stiff)"
 
     def velocities(self, solver, state, alive):
-        (i, j), _, f = solver.forces(state, alive)
+        (i, j), f = solver.forces(state, alive)
         f = f + solver.damping(state, alive, i, j)
         h = solver.model.params.dt
         return state.v + h * f / solver.model.masses[:, None] * alive[:, None]

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SimulationError
-from ..parallel import in_parts
 from .contacts import ContactFinder
 from .forces import Springs, anchor_forces, damping_forces, degrees, laplacian_weights, rest_length
 from .integrators import integrator
@@ -75,15 +74,7 @@ class FoamSolver:
         self.matrix_builds = 0
         self.last = StepReport(0, 0, 0.0)
         self.pairs = (np.zeros(0, int), np.zeros(0, int))
-        self._scratch = None          # (m, 3, 3) spring blocks, see _blocks
         self._terms: PairTerms | None = None
-
-    def _blocks(self, m: int) -> np.ndarray:
-        """A (m, 3, 3) scratch array, reused while the spring count stays: a fresh one
-        each step costs its page faults again."""
-        if self._scratch is None or len(self._scratch) != m:
-            self._scratch = np.empty((m, 3, 3))
-        return self._scratch
 
     def radii(self, state: State) -> np.ndarray:
         """The sphere radii of ``state`` (n,), m: the free radii under free-radius."""
@@ -133,17 +124,20 @@ class FoamSolver:
         return e
 
     def forces(self, state: State, alive: np.ndarray):
-        """Contacts and the non-damping forces at ``state``: ((i, j), springs, f (n, 3))."""
-        m, prm = self.model, self.model.params
-        n = m.n
+        """Contacts and the non-damping forces at ``state``: ((i, j), f (n, 3))."""
         radii = self.radii(state)
         i, j, w = self.finder.springs(state.p, alive, radii)
         self.pairs = (i, j)
-        springs = Springs(state.p, radii, i, j, w, rest=self._rest(i, j, radii))
+        f = self.assembler.forces(state.p, i, j, w, self._rest(i, j, radii), self.model.params.stiffness)
+        return (i, j), self._external(state, alive, radii, f)
+
+    def _external(self, state: State, alive: np.ndarray, radii, f_springs) -> np.ndarray:
+        """The spring forces plus the frame's and gravity, (n, 3), zero where not alive."""
+        m, prm = self.model, self.model.params
         a_idx, a_pt, a_k = self.active_anchors(alive, state.t, radii)
-        f = springs.forces(prm.stiffness, n) + anchor_forces(state.p, a_idx, a_pt, a_k, n)
+        f = f_springs + anchor_forces(state.p, a_idx, a_pt, a_k, m.n)
         f += m.masses[:, None] * prm.gravity[None, :]
-        return (i, j), springs, f * alive[:, None]
+        return f * alive[:, None]
 
     def damping(self, state: State, alive: np.ndarray, i, j) -> np.ndarray:
         """The damping forces (5.6) at ``state``, (n, 3)."""
@@ -156,28 +150,20 @@ class FoamSolver:
         m, prm = self.model, self.model.params
         h, n = prm.dt, m.n
         alive = m.alive_at(state.t) if alive is None else alive
-        (i, j), springs, f = self.forces(state, alive)
+        radii = self.radii(state)
+        i, j, w = self.finder.springs(state.p, alive, radii)
+        self.pairs = (i, j)
         terms = self._pair_terms(i, j)
         damp = (prm.c_vis + prm.c_lap * (terms.deg > 0)) * alive
         a_idx, _, a_k = self.active_anchors(alive, state.t)
         k_frame = np.bincount(a_idx, weights=a_k, minlength=n)
         # A = M - h ∂f/∂v - h² ∂f/∂p: off-diagonal -h c_lap / sqrt(|O_i||O_j|) I - h² K_ij,
-        # diagonal (m + h c_i + h² k_frame) I + h² Σ_j K_ij   (5.14-5.16), built from
-        # K = a I + b n nᵀ without (m, 3, 3) temporaries
-        iso, along = springs.stiffness_parts(prm.stiffness, clamped=self.clamped)
-        off = self._blocks(len(i))                       # into a reused buffer
-        unit, scale, off_iso = springs.n, -h * h * along, h * prm.c_lap * terms.lap + h * h * iso
-
-        def fill(sl):                                    # -h² b n nᵀ - (h c_lap w + h² a) I
-            np.multiply(unit[sl, :, None], unit[sl, None, :], out=off[sl])
-            off[sl] *= scale[sl, None, None]
-            off[sl].reshape(-1, 9)[:, ::4] -= off_iso[sl, None]
-        in_parts(fill, len(i))
-        # h² Σ_j K_ij = -Σ_j off_ij - h c_lap Σ_j w_ij I
-        diag = -self.assembler.spring_sums(n, i, j, off)
-        diag.reshape(-1, 9)[:, ::4] += (m.masses + h * damp + h * h * k_frame
-                                        - h * prm.c_lap * terms.lap_sum)[:, None]
-        A = self.assembler.assemble(n, i, j, diag, off)
+        # diagonal (m + h c_i + h² k_frame) I + h² Σ_j K_ij   (5.14-5.16), the spring terms
+        # in one compiled pass (assembly.py)
+        own = m.masses + h * damp + h * h * k_frame - h * prm.c_lap * terms.lap_sum
+        A, diag, f = self.assembler.system(state.p, i, j, w, self._rest(i, j, radii), prm.stiffness,
+                                           self.clamped, h, prm.c_lap, terms.lap, own)
+        f = self._external(state, alive, radii, f)
         self.matrix_builds += 1
         rhs = m.masses[:, None] * state.v + h * f
         if self.method.damping_on_rhs:      # the thesis's literal (5.13): damping counted again

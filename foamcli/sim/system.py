@@ -3,18 +3,18 @@
     A = M - h ∂f/∂v - h² ∂f/∂p          (thesis 5.14, model.md §4)
 
 stored as a 3x3-block sparse (BSR) matrix: one block per bubble and two per spring.
-The block layout depends only on the spring pairs, so the sorting that builds it is
-done once per contact set and reused while the contacts stay the same. linear.py
-solves it.
+The block layout depends only on the spring pairs, so it is laid out once per contact
+set and reused while the contacts stay the same; the spring terms are written into it
+by the compiled passes of assembly.py. linear.py solves it.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..parallel import in_parts
+from . import assembly
 
 
 @dataclass
@@ -26,22 +26,22 @@ class _Layout:
     at_diag: np.ndarray          # (n,) block index of each diagonal block
     at_ij: np.ndarray            # (m,) of each spring's (i, j) block
     at_ji: np.ndarray            # (m,) of its (j, i) block
-    matrix: sp.bsr_matrix        # the matrix, written in place by assemble
-    ends: sp.csr_matrix          # (n, m) incidence: sums of spring blocks per bubble
-    bands: dict = field(default_factory=dict)   # row bands of ``ends``, one per thread
+    spring: np.ndarray           # (n + 2m,) each block's spring, -1 on the diagonal
+    matrix: sp.bsr_matrix        # the matrix, written in place by ``system``
+    force: np.ndarray            # (m, 3) scratch: each spring's force
 
 
 class BlockAssembler:
-    """Builds the BSR matrix from diagonal blocks (n, 3, 3) and spring blocks (m, 3, 3)."""
+    """Builds the BSR matrix and the spring forces of one set of springs."""
 
     def __init__(self):
         self._layout: _Layout | None = None
         self._seen = None            # the pair arrays last seen (identity check)
-        self.layouts = 0             # how often the block layout had to be sorted anew
+        self.layouts = 0             # how often the block layout had to be laid out anew
 
     def _ensure_layout(self, n: int, i: np.ndarray, j: np.ndarray) -> _Layout:
-        # spring_sums and assemble ask for the same pairs each step, and the contact finder
-        # hands back the same arrays while its springs are unchanged: check identity first
+        # the contact finder hands back the same arrays while its springs are unchanged:
+        # check identity first
         lay = self._layout
         if lay is not None and lay.n == n and self._seen is not None \
                 and self._seen[0] is i and self._seen[1] is j:
@@ -50,54 +50,41 @@ class BlockAssembler:
             self._seen = (i, j)
             return lay
         m = len(i)
-        rows = np.concatenate([np.arange(n), i, j])
-        cols = np.concatenate([np.arange(n), j, i])
-        order = np.argsort(rows.astype(np.int64) * n + cols, kind="stable")   # by (row, col)
-        where = np.empty_like(order)
-        where[order] = np.arange(len(order))          # block k of [diag, off, off] goes there
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))])
-        data = np.zeros((n + 2 * m, 3, 3))
-        A = sp.bsr_matrix((data, cols[order].astype(np.int32), indptr.astype(np.int32)),
-                          shape=(3 * n, 3 * n))
-        ends = sp.csr_matrix((np.ones(2 * m), (np.concatenate([i, j]), np.tile(np.arange(m), 2))),
-                             shape=(n, m))
-        self._layout = _Layout(n, i.copy(), j.copy(), where[:n], where[n:n + m], where[n + m:],
-                               A, ends)
+        indptr, indices, at_diag, at_ij, at_ji, spring = assembly.layout(n, i, j)
+        # every block is written by each ``system`` call before it is read
+        A = sp.bsr_matrix((np.empty((n + 2 * m, 3, 3)), indices, indptr), shape=(3 * n, 3 * n))
+        self._layout = _Layout(n, i.copy(), j.copy(), at_diag, at_ij, at_ji, spring, A,
+                               np.empty((m, 3)))
         self._seen = (i, j)
         self.layouts += 1
         return self._layout
 
-    def spring_sums(self, n: int, i: np.ndarray, j: np.ndarray, blocks: np.ndarray) -> np.ndarray:
-        """Σ over each bubble's springs of their blocks (m, 3, 3) -> (n, 3, 3)."""
+    def system(self, p, i, j, weight, rest, k_s: float, clamped: bool, h: float, c_lap: float,
+               lap, scalar):
+        """(A, diag, f): the matrix (BSR, 3n x 3n; reused: the next call overwrites it),
+        its diagonal blocks (n, 3, 3) and the spring forces (n, 3), N, for springs (i, j)
+        (sorted) at positions p (n, 3) with weights, rest lengths and normalised Laplacian
+        weights ``lap`` (m,); scalar (n,): the diagonal's own m + h c_i + h² k_frame -
+        h c_lap Σ_j w_ij (assembly.py)."""
+        n = len(p)
         lay = self._ensure_layout(n, i, j)
-        flat, out = blocks.reshape(-1, 9), np.empty((n, 9))
+        diag, f = np.empty((n, 3, 3)), np.empty((n, 3))
+        A = lay.matrix
+        assembly.spring_pass(p, i, j, weight, rest, float(k_s), bool(clamped), float(h),
+                             float(c_lap), lap, True, lay.at_ij, lay.at_ji, A.data, lay.force,
+                             assembly.parts())
+        assembly.row_pass(A.indptr, A.indices, lay.spring, lay.force, True, A.data, lay.at_diag,
+                          scalar, f, diag, assembly.parts())
+        return A, diag, f
 
-        def sums(sl):
-            key = (sl.start, sl.stop)
-            if key not in lay.bands:
-                lay.bands[key] = lay.ends[sl]
-            out[sl] = lay.bands[key] @ flat
-        in_parts(sums, n)
-        return out.reshape(n, 3, 3)
-
-    def assemble(self, n: int, i: np.ndarray, j: np.ndarray, diag: np.ndarray,
-                 off: np.ndarray) -> sp.bsr_matrix:
-        """The matrix, written into the cached layout (the returned matrix is reused:
-        the next call overwrites it)."""
+    def forces(self, p, i, j, weight, rest, k_s: float) -> np.ndarray:
+        """The spring forces (n, 3), N, alone (as ``system``)."""
+        n = len(p)
         lay = self._ensure_layout(n, i, j)
-        # spring blocks are symmetric (K_ij = K_ji, damping weight x I), so (j, i) uses them
-        # too. Each 3x3 block is moved as one 72-byte item: half the time of numpy's
-        # row-wise fancy assignment
-        blocks = _as_items(lay.matrix.data)
-        blocks[lay.at_diag] = _as_items(np.ascontiguousarray(diag))
-        items = _as_items(np.ascontiguousarray(off))
-
-        def place(sl):
-            blocks[lay.at_ij[sl]] = blocks[lay.at_ji[sl]] = items[sl]
-        in_parts(place, len(items))
-        return lay.matrix
-
-
-def _as_items(blocks: np.ndarray) -> np.ndarray:
-    """A view of contiguous (k, 3, 3) float64 blocks as k opaque 72-byte items."""
-    return blocks.reshape(len(blocks), 9).view(np.dtype((np.void, 72))).ravel()
+        f, none = np.empty((n, 3)), np.empty((0, 3, 3))
+        empty = np.empty(0)
+        assembly.spring_pass(p, i, j, weight, rest, float(k_s), False, 0.0, 0.0, empty, False,
+                             lay.at_ij, lay.at_ji, none, lay.force, assembly.parts())
+        assembly.row_pass(lay.matrix.indptr, lay.matrix.indices, lay.spring, lay.force, False,
+                          none, lay.at_diag, empty, f, none, assembly.parts())
+        return f
