@@ -253,3 +253,29 @@ def test_the_overlap_graph_rows_are_the_sorted_neighbours(settling_foam):
     np.testing.assert_array_equal(indptr, ref.indptr)
     np.testing.assert_array_equal(indices, ref.indices)
     assert len(i) > n                                  # a foam, not a few scattered pairs
+
+
+def test_the_pairs_around_moved_bubbles_are_those_the_walls_depend_on(settling_foam):
+    """walls/pairs.pairs_around (the walls the finder decides again) against its rule in
+    numpy: a pair whose bubble moved, or whose bubbles both overlap one that moved; and
+    each graph entry's pair is the pair of its two bubbles."""
+    import scipy.sparse as sp
+    from foamcli.sim.neighbours import NeighbourList
+    from foamcli.walls.pairs import overlap_graph, pairs_around
+    r, frames = settling_foam
+    n = len(r)
+    i, j = NeighbourList(r).overlapping(frames[-1], np.ones(n, bool))
+    indptr, indices, pair = overlap_graph(i, j, n, with_pairs=True)
+    rows = np.repeat(np.arange(n), np.diff(indptr))
+    np.testing.assert_array_equal(np.minimum(rows, indices), i[pair])
+    np.testing.assert_array_equal(np.maximum(rows, indices), j[pair])
+    graph = sp.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
+    rng = np.random.default_rng(5)
+    for count in (0, 1, 7, n // 3, n):
+        moved = np.zeros(n, bool)
+        moved[rng.choice(n, count, replace=False)] = True
+        near = graph @ moved > 0
+        expected = np.flatnonzero(moved[i] | moved[j] | (near[i] & near[j]))
+        got = pairs_around(indptr, indices, pair, moved, len(i))
+        np.testing.assert_array_equal(got, expected)
+        assert (len(got) > 0) == (count > 0)

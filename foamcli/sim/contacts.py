@@ -15,11 +15,10 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..walls.cells import Cells, FaceGeometry, cells
 from ..walls.kernels import decide, no_hiders
-from ..walls.pairs import match_sorted, overlap_graph
+from ..walls.pairs import match_sorted, overlap_graph, pairs_around
 from .neighbours import NeighbourList, _squared_distances
 from .rigid import fit_rigid
 from .springs import SpringSet
@@ -56,7 +55,7 @@ class ContactFinder:
         self._weights = None         # their face weights
         self._vis_source = None      # the overlap arrays they were decided for
         self._springs_of = None      # the SpringSet of those weights
-        self._graph = None           # (pair keys, indptr, indices): the overlap graph's rows
+        self._graph = None           # (pair keys, indptr, indices, pair): the overlap graph's rows
         self._hiders = None          # each pair's last hiding bubbles (walls/kernels.py) ...
         self._hiders_of = None       # ... for these pair keys
         self.visibility_evaluations = 0
@@ -136,11 +135,9 @@ class ContactFinder:
                 self._revision += 1
                 self._vis_p[dirty] = p[dirty]
                 self._vis_r[dirty] = r[dirty]
-                # a wall changes with i, j and the bubbles overlapping both
-                indptr, indices = self._graph_of(key, i, j)[1:]
-                rows = sp.csr_matrix((np.ones(len(indices), np.int8), indices, indptr), shape=(n, n))
-                near = rows @ dirty.astype(np.int8) > 0
-                need = np.flatnonzero(dirty[i] | dirty[j] | (near[i] & near[j]) | new)
+                # a wall changes with i, j and the bubbles overlapping both (the new
+                # pairs' bubbles are among the dirty ones)
+                need = pairs_around(*self._graph_of(key, i, j)[1:], dirty, len(key))
                 if len(need):
                     weight = weight.copy()                     # the spring set holds the old
                     self._decide(self._vis_p, self._vis_r, i, j, key, need, weight, geometry)
@@ -188,13 +185,13 @@ class ContactFinder:
     def _graph_of(self, key, i, j):
         """The overlap graph of pairs (i, j) (keys ``key``), kept while they stay."""
         if self._graph is None or not (self._graph[0] is key or np.array_equal(self._graph[0], key)):
-            self._graph = (key, *overlap_graph(i, j, len(self.r)))
+            self._graph = (key, *overlap_graph(i, j, len(self.r), with_pairs=True))
         return self._graph
 
     def _decide(self, p, r, i, j, key, subset, weight, geometry) -> None:
         """The face weights (m,) and FaceGeometry (or None) of pairs ``subset`` at positions
         p and radii r, into ``weight`` and ``geometry`` in place (walls/kernels.py)."""
-        _, indptr, indices = self._graph_of(key, i, j)
+        _, indptr, indices, _ = self._graph_of(key, i, j)
         if self._hiders is None or len(self._hiders) != len(key) or self._hiders_of is not key:
             self._hiders = self._carry_hiders(key)
         decide(p, r, i, j, indptr, indices, subset, self._hiders, weight, geometry)

@@ -29,8 +29,7 @@ class SpringSet:
 
     def __init__(self, r, i, j, face):
         self.i, self.j, self.face = i, j, face
-        self.radii = r
-        self.rest = rest_length(r[i], r[j])
+        self.radii = r               # the rest lengths' radii (_rest: computed where needed)
         self.soft = np.flatnonzero(face < 1.0)                 # where squeezing can add
         self.margin = OVERLAP_MARGIN * float(r.min())
         self._near_p = None
@@ -43,7 +42,7 @@ class SpringSet:
         the near scan is carried over, so that deciding a few walls again does not scan
         every soft pair again."""
         new = SpringSet.__new__(SpringSet)
-        new.i, new.j, new.face, new.rest, new.margin = self.i, self.j, face, self.rest, self.margin
+        new.i, new.j, new.face, new.margin = self.i, self.j, face, self.margin
         new.radii = self.radii
         soft = face < 1.0
         new.soft = np.flatnonzero(soft)
@@ -78,9 +77,13 @@ class SpringSet:
         new = SpringSet.__new__(SpringSet)
         new.__dict__.update(self.__dict__)
         new.radii = r
-        new.rest = rest_length(r[self.i], r[self.j])
         new.margin = OVERLAP_MARGIN * float(r.min())
         return new
+
+    def _rest(self, s):
+        """The rest lengths (5.2) of the pairs ``s`` (indices) at the set's radii: only
+        the soft pairs' are ever asked for, and the radii change every step."""
+        return rest_length(self.radii[self.i.take(s)], self.radii[self.j.take(s)])
 
     def _near(self, p):
         """The soft pairs that may be squeezed: those within ``margin`` of their rest length
@@ -95,7 +98,7 @@ class SpringSet:
                      + np.max(np.abs(self.radii - self._near_r), initial=0.0))
         if self._near_p is None or drift > 0.5 * self._near_margin:
             s = self.soft
-            slack = np.sqrt(_squared_distances(p, self.i.take(s), self.j.take(s))) - self.rest.take(s)
+            slack = np.sqrt(_squared_distances(p, self.i.take(s), self.j.take(s))) - self._rest(s)
             s, slack = s[slack < self.margin], slack[slack < self.margin]
             order = np.argsort(slack, kind="stable")
             self._near_soft, self._near_slack = s[order], slack[order]
@@ -109,7 +112,8 @@ class SpringSet:
         """(i, j, weights) of the springs at positions p, sorted like the pairs."""
         s = self._near(p)
         length = np.linalg.norm(p[self.j[s]] - p[self.i[s]], axis=1)
-        x = np.clip((self.rest[s] - length) / (SQUEEZE * self.rest[s]), 0.0, 1.0)
+        rest = self._rest(s)
+        x = np.clip((rest - length) / (SQUEEZE * rest), 0.0, 1.0)
         on = np.flatnonzero(x > 0.0)
         if self._faces is None:
             f = self._faces = np.flatnonzero(self.face > 0.0)

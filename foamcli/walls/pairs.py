@@ -8,10 +8,49 @@ import numba as nb
 import numpy as np
 
 
-def overlap_graph(i: np.ndarray, j: np.ndarray, n: int):
+def overlap_graph(i: np.ndarray, j: np.ndarray, n: int, with_pairs: bool = False):
     """The CSR rows (indptr (n+1,), indices) of the graph of pairs (i, j) (sorted by
-    (i, j), as the finder keeps them), each row sorted."""
-    return _overlap_graph(np.asarray(i, np.int64), np.asarray(j, np.int64), n)
+    (i, j), as the finder keeps them), each row sorted; ``with_pairs``: also each
+    entry's pair (2m,), its index in (i, j)."""
+    indptr, indices, pair = _overlap_graph(np.asarray(i, np.int64), np.asarray(j, np.int64), n)
+    return (indptr, indices, pair) if with_pairs else (indptr, indices)
+
+
+def pairs_around(indptr, indices, pair, moved: np.ndarray, m: int) -> np.ndarray:
+    """The pairs (indices, sorted) of the graph (overlap_graph with_pairs, m pairs) that
+    a bubble ``moved`` (n,) bool touches: those of a moved bubble, and those whose two
+    bubbles both overlap a moved one (a third bubble of their wall, sim/contacts.py).
+    Its cost goes with the moved bubbles' neighbourhoods, not with the foam."""
+    return _pairs_around(indptr, indices, pair, np.flatnonzero(moved), m)
+
+
+@nb.njit(cache=True)
+def _pairs_around(indptr, indices, pair, moved, m):
+    n = len(indptr) - 1
+    near = np.zeros(n, np.bool_)
+    hit = np.zeros(m, np.bool_)
+    count = 0
+    for d in moved:
+        for e in range(indptr[d], indptr[d + 1]):
+            near[indices[e]] = True
+            if not hit[pair[e]]:
+                hit[pair[e]] = True
+                count += 1
+    for a in range(n):              # in order: the near ones' rows (few where few moved)
+        if not near[a]:
+            continue
+        for e in range(indptr[a], indptr[a + 1]):
+            b = indices[e]
+            if b > a and near[b] and not hit[pair[e]]:
+                hit[pair[e]] = True
+                count += 1
+    out = np.empty(count, np.int64)
+    at = 0
+    for q in range(m):
+        if hit[q]:
+            out[at] = q
+            at += 1
+    return out
 
 
 @nb.njit(cache=True)
@@ -26,13 +65,14 @@ def _overlap_graph(i, j, n):
         indptr[b + 1] += indptr[b]
     fill = indptr[:-1].copy()
     indices = np.empty(2 * len(i), np.int64)
+    pair = np.empty(2 * len(i), np.int64)
     for q in range(len(i)):              # as j: in order of i, so a row's smaller ones first
-        indices[fill[j[q]]] = i[q]
+        indices[fill[j[q]]], pair[fill[j[q]]] = i[q], q
         fill[j[q]] += 1
     for q in range(len(i)):              # as i: in order of j
-        indices[fill[i[q]]] = j[q]
+        indices[fill[i[q]]], pair[fill[i[q]]] = j[q], q
         fill[i[q]] += 1
-    return indptr, indices
+    return indptr, indices, pair
 
 
 def match_sorted(old: np.ndarray, new: np.ndarray):
