@@ -229,9 +229,11 @@ class ContactFinder:
             faced = np.flatnonzero(g.area > 0.0)
             share = np.clip(g.h_i[faced] / np.maximum(g.d[faced], 1e-300), 0.0, 1.0)
             last = cached.cells.pressure if cached is not None else None
-            cached = self._at_ref = _AtReference(self._revision, alive.copy(),
-                                                 cells(self._vis_r, alive, i, j, g, pressure_start=last),
-                                                 i[faced], j[faced], g.area[faced], share)
+            indptr = self._graph_of(self._vis_pairs, i, j)[1]
+            made = cells(self._vis_r, alive, i, j, g, overlapping=np.diff(indptr) > 0,
+                         pressure_start=last, on=faced)
+            cached = self._at_ref = _AtReference(self._revision, alive.copy(), made, i[faced],
+                                                 j[faced], g.area[faced], share)
         at_ref = dataclasses.replace(cached.cells)
         at_ref.volume = at_ref.volume + (at_ref.jacobian @ (radii ** 2 - self._vis_r ** 2)) * alive
         if p_next is not None:

@@ -65,7 +65,7 @@ def _overlap_graph(i, j, n):
         indptr[b + 1] += indptr[b]
     fill = indptr[:-1].copy()
     indices = np.empty(2 * len(i), np.int64)
-    pair = np.empty(2 * len(i), np.int64)
+    pair = np.empty(2 * len(i), np.int32)     # half the memory: pair counts fit
     for q in range(len(i)):              # as j: in order of i, so a row's smaller ones first
         indices[fill[j[q]]], pair[fill[j[q]]] = i[q], q
         fill[j[q]] += 1
