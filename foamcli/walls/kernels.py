@@ -231,6 +231,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         S = np.empty(width)
         ids = np.empty(width, np.int64)
         third = np.empty(width, np.int64)
+        slot = np.empty(width, np.int64)
         lines = np.empty((4, width))
         lo = np.empty(width)
         hi = np.empty(width)
@@ -269,7 +270,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
             # else from all its third bubbles (the code is inline, not in a function of its
             # own: a call costs ~0.5 us, numba counting references to each array it passes)
             w = _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
-                             indices, mark, stamped, third, lines, gx, gy, S, ids, hide)
+                             indices, mark, stamped, third, lines, slot, gx, gy, S, ids, hide)
             if w < 0:
                 continue                           # one of them hides it alone
             if w > 0:
@@ -393,11 +394,11 @@ def _hidden_again(p, r, i, j, c, rho, slack, nx, ny, nz, ux, uy, uz, vx, vy, vz,
 
 @nb.njit(cache=True, inline="always")
 def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr, indices, mark,
-                 stamped, third, lines, gx, gy, S, ids, hide):
+                 stamped, third, lines, slot, gx, gy, S, ids, hide):
     """The lines of the third bubbles that cut the disk of the wall of (i, j) (c, rho, the
     axis n, the plane's basis u, v) into (gx, gy, S, ids), deepest first; returns how many,
     or -1 where one of them hides the wall alone (then it is kept in ``hide``, else
-    ``hide`` is cleared). mark, stamped, third, lines: scratch (decide_faces)."""
+    ``hide`` is cleared). mark, stamped, third, lines, slot: scratch (decide_faces)."""
     scale = r[i] + r[j]
     # the third bubbles: row j's members that row i holds (marked with i, once for the
     # run of pairs of one i: the pairs come sorted by i); in order of k, as a merge
@@ -416,18 +417,30 @@ def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
         g1, g2, s = _line(p, r, i, third[e], c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
         lines[0, e], lines[1, e], lines[2, e] = g1, g2, s
         lines[3, e] = math.sqrt(g1 * g1 + g2 * g2)
+    # those that cut the disk, in order of k ...
     w = 0
     for e in range(found):
-        k = third[e]
         g1, g2, s, gn = lines[0, e], lines[1, e], lines[2, e], lines[3, e]
         if _misses(s, gn, rho, scale):             # its half-plane misses the disk: hidden
-            _hidden_by(hide, k)
+            _hidden_by(hide, third[e])
             return -1
         if gn < 1e-12 * scale:                     # k on the line through i and j, beyond
             continue
         dd = s / gn
         if dd < rho:
-            _insert(gx, gy, S, ids, w, g1, g2, dd, gn, k)
+            lines[2, w], slot[w] = dd, e           # (line e's s is read no more)
             w += 1
+    # ... then sorted deepest first, stable, by rank: a branch-free count the compiler
+    # vectorises (~26 lines cut a moving foam's visible wall: an insertion sort of four
+    # arrays, its branches unpredictable, was a sixth of the kernel)
+    dds = lines[2]
+    for t in range(w):
+        dd = dds[t]
+        rank = 0
+        for u in range(w):
+            rank += (dds[u] < dd) | ((dds[u] == dd) & (u < t))
+        e = slot[t]
+        gn = lines[3, e]
+        gx[rank], gy[rank], S[rank], ids[rank] = lines[0, e] / gn, lines[1, e] / gn, dd, third[e]
     _hidden_by(hide, -1)
     return w
