@@ -251,6 +251,25 @@ def test_spring_of_a_bubble_coming_out_of_another_does_not_jump():
         assert len(w) == 1 and w[0] == 1.0                  # squeezed far below L: pushes in full
 
 
+def test_the_squeeze_scan_finds_the_soft_pairs_near_their_rest_length():
+    """springs._slack_below (the spring set's scan of its soft pairs) against numpy: the
+    pairs whose slack |p_j - p_i| - L_ij is under the margin, and those slacks, exactly."""
+    from foamcli.sim.springs import _slack_below
+    rng = np.random.default_rng(8)
+    n = 400
+    p = rng.uniform(0.0, 0.5, (n, 3))
+    r = rng.uniform(0.03, 0.06, n)
+    i, j = NeighbourList(r).overlapping(p, np.ones(n, bool))
+    soft = np.flatnonzero(rng.random(len(i)) < 0.7)
+    slack = np.linalg.norm(p[j[soft]] - p[i[soft]], axis=1) - rest_length(r[i[soft]], r[j[soft]])
+    for margin in (-0.02, 0.0, 0.003, 1.0):
+        got, got_slack = _slack_below(p, r, i, j, soft, margin)
+        below = slack < margin
+        np.testing.assert_array_equal(got, soft[below])
+        np.testing.assert_allclose(got_slack, slack[below], rtol=0, atol=1e-15)
+    assert 0 < len(_slack_below(p, r, i, j, soft, 0.0)[0]) < len(soft)
+
+
 def test_new_face_weights_keep_the_spring_arrays_while_no_face_comes_or_goes():
     """SpringSet.with_faces: where some weights change but no face appears or vanishes,
     the springs are the same, and so are their pair arrays (the very objects: the

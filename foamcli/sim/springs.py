@@ -6,10 +6,13 @@ any overlapping pair squeezed well below its rest length, which pushes.
 """
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 from .forces import rest_length
-from .neighbours import OVERLAP_MARGIN, _squared_distances
+from .neighbours import OVERLAP_MARGIN
 
 SQUEEZE = 0.2                # any overlap pushes in full once squeezed this x L below its rest length
 
@@ -97,9 +100,7 @@ class SpringSet:
             drift = (np.sqrt(np.max(np.sum((p - self._near_p) ** 2, axis=1), initial=0.0))
                      + np.max(np.abs(self.radii - self._near_r), initial=0.0))
         if self._near_p is None or drift > 0.5 * self._near_margin:
-            s = self.soft
-            slack = np.sqrt(_squared_distances(p, self.i.take(s), self.j.take(s))) - self._rest(s)
-            s, slack = s[slack < self.margin], slack[slack < self.margin]
+            s, slack = _slack_below(p, self.radii, self.i, self.j, self.soft, self.margin)
             order = np.argsort(slack, kind="stable")
             self._near_soft, self._near_slack = s[order], slack[order]
             self._near_p, self._near_r = p.copy(), np.array(self.radii, float)
@@ -137,3 +138,23 @@ class SpringSet:
         at = np.searchsorted(self._idx, q)
         weight[at] = 1.0 - (1.0 - weight[at]) * (1.0 - x * x * (3.0 - 2.0 * x))
         return self._pairs[0], self._pairs[1], weight
+
+
+@nb.njit(cache=True)
+def _slack_below(p, r, i, j, soft, margin):
+    """The pairs of ``soft`` (indices) whose slack |p_j - p_i| - L_ij (rest lengths at
+    radii r, 5.2) is below ``margin``, and their slacks: one pass over the ~185,000 soft
+    pairs of a 10,000-bubble foam instead of half a dozen array passes (in the order of
+    neighbours._squared_distances and forces.rest_length: the same bits)."""
+    keep = np.empty(len(soft), np.int64)
+    slack = np.empty(len(soft))
+    count = 0
+    for t in range(len(soft)):
+        q = soft[t]
+        a, b = i[q], j[q]
+        dx, dy, dz = p[b, 0] - p[a, 0], p[b, 1] - p[a, 1], p[b, 2] - p[a, 2]
+        gap = math.sqrt(dx * dx + dy * dy + dz * dz) - math.sqrt(r[a] * r[a] + r[b] * r[b] - r[a] * r[b])
+        if gap < margin:
+            keep[count], slack[count] = q, gap
+            count += 1
+    return keep[:count].copy(), slack[:count].copy()

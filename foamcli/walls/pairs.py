@@ -21,6 +21,8 @@ def pairs_around(indptr, indices, pair, moved: np.ndarray, m: int) -> np.ndarray
     a bubble ``moved`` (n,) bool touches: those of a moved bubble, and those whose two
     bubbles both overlap a moved one (a third bubble of their wall, sim/contacts.py).
     Its cost goes with the moved bubbles' neighbourhoods, not with the foam."""
+    if moved.all():                 # a foam on the move
+        return np.arange(m)
     return _pairs_around(indptr, indices, pair, np.flatnonzero(moved), m)
 
 
