@@ -53,6 +53,10 @@ def _meets(gx, gy, S, w, rho, tol, yx, yy):
     """disk.disk_meets_halfplanes for one disk: lines (gx, gy, S)[:w], sorted deepest
     first; yx, yy: scratch of at least 1 + 2w + w(w-1)/2. Returns 0 where the region is
     left, else k >= 1: the first k lines already leave nothing of the disk."""
+    if w == 0 or S[0] >= -tol:
+        # the disk's centre meets every line (the deepest first): the region is left,
+        # as the candidates below (the centre among them) would find; most visible walls
+        return 0
     k = 4
     while True:
         k = min(k, w)
