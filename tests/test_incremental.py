@@ -162,6 +162,42 @@ def test_the_compiled_face_kernel_is_the_numpy_reference(case, settling_foam):
     assert 0 < np.count_nonzero(weight) < len(i) and 0 < np.count_nonzero((weight > 0) & (weight < 1))
 
 
+def test_the_kernel_measures_walls_whose_edges_meet_on_their_circle():
+    """Four equal spheres whose power-diagram vertex lies on all four (a regular
+    tetrahedron of circumradius R): each wall's two edges meet on its circle, the case
+    where the kernel's arc left (_boundary: from the chords' ends no line cuts off) hangs
+    on rounding. Nudged by 0 and by ±1e-15 to ±1e-6 of the size, turned at random: the
+    kernel's walls are the numpy reference's to 1e-9."""
+    from foamcli.walls.faces import FACE_RAMP, VISIBILITY_SLACK
+    from foamcli.walls.kernels import FIELDS, LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders
+    from foamcli.walls.pairs import overlap_graph
+    from foamcli.sim.neighbours import NeighbourList
+    rng = np.random.default_rng(4)
+    R = 0.05
+    tetra = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]]) / np.sqrt(3.0) * R
+    clusters = []
+    for k, nudge in enumerate([0.0, 1e-15, -1e-15, 1e-12, -1e-12, 1e-9, -1e-9, 1e-6, -1e-6] * 3):
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        clusters.append((tetra * (1.0 + nudge) + rng.normal(scale=abs(nudge) * R, size=(4, 3))) @ q.T
+                        + [k * 4 * R, 0.0, 0.0])
+    p = np.concatenate(clusters)
+    r = np.full(len(p), R)
+    i, j = NeighbourList(r).overlapping(p, np.ones(len(r), bool))
+    assert len(i) == 6 * len(clusters)
+    out = [np.full(len(i), np.nan) for _ in range(1 + len(FIELDS))]
+    decide_faces(p, r, i, j, np.arange(len(i)), *overlap_graph(i, j, len(r)), VISIBILITY_SLACK,
+                 FACE_RAMP, True, no_hiders(len(i)), *out, LENS_NODES, LENS_WEIGHTS, 8)
+    weight, *fields = out
+    ref_weight, geo = face_geometry(p, r, i, j)
+    assert np.all(weight == 1.0) and np.all(ref_weight == 1.0)
+    for name, got in zip(FIELDS, fields):
+        want = getattr(geo, name)
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max(), err_msg=name)
+    # each wall is its disk less two caps that meet on its circle
+    rho2 = R * R - (np.linalg.norm(p[j] - p[i], axis=1) / 2) ** 2
+    assert np.all(geo.area < 0.95 * np.pi * rho2) and np.all(geo.area > 0.85 * np.pi * rho2)
+
+
 def test_the_kernel_s_cached_hiders_change_no_decision(settling_foam):
     """Each pair's last hiding bubbles are tried first (one that hides the wall alone, or
     up to HIDERS that hide it together): deciding again with the hiders of a decision at

@@ -20,6 +20,7 @@ from ..parallel import threads
 from .faces import FACE_RAMP, VISIBILITY_SLACK
 from .measure import LENS_NODES, LENS_WEIGHTS, _edges, _lens, _moments, _solid_angle
 
+REACH = 1e-9                 # x rho: a chord's end this near being left counts as left (_boundary)
 HIDERS = 4                   # bubbles kept per pair that together hid its wall (_meets' first round)
 FIELDS = ("area", "h_i", "h_j", "omega_i", "omega_j", "lens", "d", "polar", "quartic", "edge_i",
           "edge_j")
@@ -159,7 +160,16 @@ def _prune(gx, gy, S, ids, w, rho, keep, px, py, qx, qy):
 @nb.njit(cache=True)
 def _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order):
     """disk.boundary for one disk: each line's piece [lo, hi] (0, 0: none); returns the
-    angle of the circle left. starts, ends, order: scratch of at least 2w."""
+    angle of the circle left. starts, ends, order: scratch of at least 2w.
+
+    The circle left (disk.boundary: the circle less the caps the lines cut off) is
+    bounded by the ends of chords that no other line cuts off. So only those ends need
+    angles (one atan2 each), and between two in turn round the circle the arc is left
+    or not as a whole: its middle decides. A wall that its edges alone bound (most of a
+    foam's) has no such end and no circle left, with no angle computed, where the caps
+    cost an atan2 and an acos a line. An end within REACH x rho of being left counts
+    (rounding must not lose a vertex on the circle; an end too many splits an arc)."""
+    events = 0
     for l in range(w):
         alx, aly = -gy[l], gx[l]
         fx, fy = gx[l] * S[l], gy[l] * S[l]
@@ -182,31 +192,39 @@ def _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order):
                     dropped = True                 # the same line given twice
         if dropped or not top > bottom:
             lo[l], hi[l] = 0.0, 0.0
-        else:
-            lo[l], hi[l] = bottom, top
-    # the arcs: the circle less the union of the caps the lines cut off
+            continue
+        lo[l], hi[l] = bottom, top
+        if top >= half - REACH * rho:
+            starts[events] = math.atan2(fy + half * aly, fx + half * alx)
+            events += 1
+        if bottom <= -half + REACH * rho:
+            starts[events] = math.atan2(fy - half * aly, fx - half * alx)
+            events += 1
     two_pi = 2.0 * math.pi
-    for l in range(w):
-        phi = math.atan2(gy[l], gx[l])
-        alpha = math.acos(min(max(S[l] / rho, -1.0), 1.0))
-        a = (phi - alpha) % two_pi
-        b = a + 2.0 * alpha
-        starts[2 * l], ends[2 * l] = a, min(b, two_pi)
-        starts[2 * l + 1], ends[2 * l + 1] = 0.0, max(b - two_pi, 0.0)
-    # sorted by start (insertion: stable, and a handful of arcs)
-    for q in range(2 * w):
-        order[q] = q
+    if w == 0:
+        return two_pi
+    # by angle (insertion: a handful of ends), then each arc between two in turn
+    for q in range(events):
         at = q
-        while at > 0 and starts[order[at - 1]] > starts[q]:
-            order[at] = order[at - 1]
+        angle = starts[q]
+        while at > 0 and ends[at - 1] > angle:
+            ends[at] = ends[at - 1]
             at -= 1
-        order[at] = q
-    covered, reach = 0.0, 0.0
-    for t in range(2 * w):
-        q = order[t]
-        covered += max(ends[q] - max(starts[q], reach), 0.0)
-        reach = max(reach, ends[q])
-    return two_pi - min(covered, two_pi)
+        ends[at] = angle
+    arc = 0.0
+    for t in range(events):
+        a = ends[t]
+        gap = ends[t + 1] - a if t + 1 < events else ends[0] + two_pi - a
+        mid = a + 0.5 * gap
+        yx, yy = rho * math.cos(mid), rho * math.sin(mid)
+        left = True
+        for l in range(w):
+            if yx * gx[l] + yy * gy[l] > S[l]:
+                left = False
+                break
+        if left:
+            arc += gap
+    return min(arc, two_pi)
 
 
 @nb.njit(cache=True, parallel=True)
