@@ -160,6 +160,23 @@ def test_the_compiled_cell_passes_are_numpy_s():
     assert got.jacobian.has_sorted_indices
 
 
+def test_the_cells_carried_to_the_next_positions_are_numpy_s():
+    """walls/cellpass.moved_volume (each step's first-order carry of the volumes, as the
+    walls move with their pairs' distances) against its formula in numpy, bit for bit."""
+    from foamcli.walls.cellpass import moved_volume
+    p, r, i, j = random_cluster(80, 3, spread=0.07)
+    n = len(r)
+    rng = np.random.default_rng(1)
+    p_next = p + rng.normal(scale=1e-3, size=p.shape)
+    area, share = rng.uniform(0.0, 1e-3, len(i)), rng.uniform(0.0, 1.0, len(i))
+    grow = area * (np.sqrt(np.sum((p_next[j] - p_next[i]) ** 2, axis=1))
+                   - np.sqrt(np.sum((p[j] - p[i]) ** 2, axis=1)))
+    want = np.bincount(i, grow * (1.0 - share), n) + np.bincount(j, grow * share, n)
+    got = moved_volume(n, p, p_next, i, j, area, share)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-15 * np.abs(want).max())
+    assert np.count_nonzero(want) > n // 2
+
+
 def test_enclosed_pressures_by_cg_from_any_start_are_the_direct_solve_s(monkeypatch):
     """The enclosed cells' pressures (walls/cells.pressures) by conjugate gradients — as
     large foams solve them — from 1/R and from the last step's pressures (a warm start,

@@ -16,10 +16,11 @@ import dataclasses
 
 import numpy as np
 
+from ..walls.cellpass import moved_volume
 from ..walls.cells import Cells, FaceGeometry, cells
 from ..walls.kernels import decide, no_hiders
 from ..walls.pairs import match_sorted, overlap_graph, pairs_around
-from .neighbours import NeighbourList, _squared_distances
+from .neighbours import NeighbourList
 from .rigid import fit_rigid
 from .springs import SpringSet
 
@@ -237,11 +238,8 @@ class ContactFinder:
         at_ref = dataclasses.replace(cached.cells)
         at_ref.volume = at_ref.volume + (at_ref.jacobian @ (radii ** 2 - self._vis_r ** 2)) * alive
         if p_next is not None:
-            i, j = cached.i, cached.j
-            grow = cached.area * (np.sqrt(_squared_distances(p_next, i, j))
-                                  - np.sqrt(_squared_distances(p, i, j)))
-            at_ref.volume = at_ref.volume + (np.bincount(i, grow * (1.0 - cached.share), n)
-                                             + np.bincount(j, grow * cached.share, n)) * alive
+            at_ref.volume = at_ref.volume + moved_volume(n, p, p_next, cached.i, cached.j,
+                                                         cached.area, cached.share) * alive
         return at_ref
 
     def wall_caps(self, radii: np.ndarray, alive: np.ndarray, i, j) -> np.ndarray:
