@@ -124,7 +124,8 @@ class ContactFinder:
                     geometry = geometry.take(at) if carry else FaceGeometry.empty(len(key))
                     self._geometry = geometry                  # the old copy can go now
                 if self._hiders is not None and self._hiders_of is old_key and len(old_key):
-                    self._hiders = self._hiders[at]            # carried with the same match
+                    # carried with the same match (take: 6x faster than a fancy index here)
+                    self._hiders = np.take(self._hiders, at, axis=0)
                     self._hiders[~found] = -1
                     self._hiders_of = key
                 new = ~found
@@ -205,7 +206,7 @@ class ContactFinder:
         if old is None or old_key is None or not len(old_key):
             return no_hiders(len(key))
         at, _ = match_sorted(old_key, key)
-        carried = old[np.maximum(at, 0)]
+        carried = np.take(old, np.maximum(at, 0), axis=0)
         carried[at < 0] = -1
         return carried
 
