@@ -83,7 +83,6 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         yy = np.empty_like(yx)
         starts = np.empty(2 * width)
         ends = np.empty(2 * width)
-        order = np.empty(2 * width, np.int64)
         px = np.empty(8 + width)
         py = np.empty(8 + width)
         qx = np.empty(8 + width)
@@ -125,7 +124,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
                             hide[h] = ids[h]
                     continue
             w = _prune(gx, gy, S, ids, w, rho, tol, px, py, qx, qy)    # the lines that bound it
-            arc = _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order)
+            arc = _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends)
             covered = 0.5 * rho2 * arc
             for l in range(w):
                 covered += 0.5 * S[l] * (hi[l] - lo[l])

@@ -123,9 +123,10 @@ def _prune(gx, gy, S, ids, w, rho, keep, px, py, qx, qy):
 
 
 @nb.njit(cache=True)
-def _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends, order):
+def _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends):
     """disk.boundary for one disk: each line's piece [lo, hi] (0, 0: none); returns the
-    angle of the circle left. starts, ends, order: scratch of at least 2w.
+    angle of the circle left. starts, ends: scratch of at least 2w (the free ends' angles,
+    then sorted).
 
     The circle left (disk.boundary: the circle less the caps the lines cut off) is
     bounded by the ends of chords that no other line cuts off. So only those ends need
