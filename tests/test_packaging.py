@@ -37,3 +37,29 @@ def test_wheel_holds_every_module_and_resource(tmp_path):
     packaged = {n for n in names if n.endswith(".py") and not n.startswith(("foamcli/shaders/",
                 "foamcli/cubemaps/", "foamcli/scenes/"))}
     assert packaged <= modules, sorted(packaged - modules)          # nothing stale
+
+
+def test_compiled_kernels_are_cached_by_every_compiled_module_s_source(tmp_path):
+    """numba keys a cached kernel by its own file alone: walls/kernels.py's decide_faces
+    would keep the machine code of an old measure.py. The cache folder is named for every
+    source of sim/ and walls/ (foamcli.numba_cache_dir): it changes with measure.py, not
+    with a module outside them; and a fresh interpreter's kernels are cached there."""
+    import foamcli
+    package = tmp_path / "foamcli"
+    for sub in ("sim", "walls", "render"):
+        shutil.copytree(os.path.join(ROOT, "foamcli", sub), package / sub,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    before = foamcli.numba_cache_dir(str(package))
+    with open(package / "render" / "draw.py", "a") as fh:
+        fh.write("\n# a change outside the compiled modules\n")
+    assert foamcli.numba_cache_dir(str(package)) == before
+    with open(package / "walls" / "measure.py", "a") as fh:
+        fh.write("\n# a change the kernels inline\n")
+    assert foamcli.numba_cache_dir(str(package)) != before
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    probe = ("import foamcli, foamcli.walls.kernels as k; "
+             "print(foamcli.numba_cache_dir()); print(k.decide_faces._cache._cache_path)")
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout.split()
+    assert os.path.basename(out[0]).startswith("numba-")
+    assert out[1].startswith(out[0] + os.sep)
