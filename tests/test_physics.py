@@ -246,19 +246,47 @@ def test_coincident_centres_are_pushed_apart_without_nan():
     assert R[0] == pytest.approx(1.0583 * 0.05, rel=2e-3)     # and a double bubble it is
 
 
-def test_threaded_products_equal_the_matrix():
-    """Large systems run CG's products in bands of rows on several threads (linear.row_split)."""
-    import scipy.sparse.linalg as spla
-    from foamcli.sim.linear import row_split
+@pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
+def test_compiled_products_equal_the_matrix(monkeypatch, parallel):
+    """CG's compiled BSR product (sim/blockcg.py), serial and shared out among threads,
+    equals scipy's, on a system with springs and on one with a row of no springs."""
+    import scipy.sparse as sp
+    from foamcli.sim import blockcg
+    monkeypatch.setattr(blockcg, "PARALLEL_MIN_BUBBLES", 1 if parallel else 10 ** 9)
+    monkeypatch.setattr(blockcg, "threads", lambda: 3)
     model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
-    solver = FoamSolver(model)
-    A, b, diag = solver.build_system(initial_state(model))
+    A, b, diag = FoamSolver(model).build_system(initial_state(model))
     x = np.random.default_rng(0).normal(size=A.shape[0])
-    for parts in (2, 3):
-        assert np.allclose(row_split(A, parts) @ x, A @ x, rtol=1e-14, atol=1e-14 * np.abs(A @ x).max())
-    plain, _ = spla.cg(A, b, rtol=1e-10, atol=0.0, maxiter=500)
-    threaded, _ = spla.cg(row_split(A, 2), b, rtol=1e-10, atol=0.0, maxiter=500)
-    assert np.allclose(plain, threaded, rtol=1e-12, atol=1e-12 * np.abs(plain).max())
+    want = A @ x
+    np.testing.assert_allclose(blockcg.product(A, x), want, rtol=0, atol=1e-14 * np.abs(want).max())
+    lone = sp.bsr_matrix(sp.block_diag([A, sp.identity(3)]).tocsr(), blocksize=(3, 3))
+    y = np.concatenate([x, [1.0, 2.0, 3.0]])
+    np.testing.assert_allclose(blockcg.product(lone, y), lone @ y, rtol=0,
+                               atol=1e-14 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
+def test_compiled_cg_takes_the_steps_of_plain_cg(monkeypatch, parallel):
+    """The compiled Jacobi CG (sim/blockcg.py, the scene default's) against the same
+    iterations in numpy (linear._conjugate_gradients over _Vectors): the same number of
+    iterations (or one apart: the sums' order differs) to the same answer, the residual
+    it reports the true one, and a system that is not positive definite unconverged."""
+    from foamcli.sim import blockcg, linear
+    monkeypatch.setattr(blockcg, "PARALLEL_MIN_BUBBLES", 1 if parallel else 10 ** 9)
+    monkeypatch.setattr(blockcg, "threads", lambda: 3)
+    model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
+    A, b, diag = FoamSolver(model).build_system(initial_state(model))
+    x0 = np.zeros_like(b)
+    vectors = linear._Vectors(lambda v: A @ v, linear._jacobi(diag), b, x0, None)
+    its, _, ok = linear._conjugate_gradients(vectors, float(np.linalg.norm(b)), 1e-10, 500)
+    compiled, info = ConjugateGradients(1e-10, 500, "jacobi").solve(A, b, x0, diag)
+    assert ok and info.converged and its > 20
+    assert abs(info.iterations - its) <= 1
+    np.testing.assert_allclose(compiled, vectors.x, rtol=0, atol=1e-9 * np.abs(vectors.x).max())
+    true = np.linalg.norm(b - A @ compiled) / np.linalg.norm(b)
+    assert true <= 1e-10 * 1.01 and info.residual == pytest.approx(true, rel=1e-2)
+    _, bad = ConjugateGradients(1e-10, 500, "jacobi").solve(-A, b, x0, -diag)
+    assert not bad.converged
 
 
 def test_cg_start_from_past_solutions():
@@ -288,21 +316,3 @@ def test_cg_start_from_past_solutions():
     x, info = ConjugateGradients(1e-6, 500, "jacobi").solve(A, b, base, diag, past)
     assert info.converged and info.iterations <= 1
 
-
-def test_banded_cg_takes_the_steps_of_plain_cg(monkeypatch):
-    """From BANDED_CG_MIN_BUBBLES on, CG with the Jacobi preconditioner runs its vector
-    updates and dot products in bands on several threads (linear._BandedVectors): the
-    same iterations to the same answer, only the sums' order differs."""
-    from foamcli.sim import linear
-    model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
-    A, b, diag = FoamSolver(model).build_system(initial_state(model))
-    x0 = np.zeros_like(b)
-    plain, info = ConjugateGradients(1e-10, 500, "jacobi").solve(A, b, x0, diag)
-    monkeypatch.setattr(linear, "THREADED_MIN_BUBBLES", 1)
-    monkeypatch.setattr(linear, "BANDED_CG_MIN_BUBBLES", 1)
-    monkeypatch.setattr(linear, "_threads", lambda: 3)
-    banded, binfo = ConjugateGradients(1e-10, 500, "jacobi").solve(A, b, x0, diag)
-    assert info.converged and binfo.converged and info.iterations > 20
-    assert abs(binfo.iterations - info.iterations) <= 1
-    np.testing.assert_allclose(banded, plain, rtol=0, atol=1e-9 * np.abs(plain).max())
-    assert np.linalg.norm(b - A @ banded) <= 1e-10 * np.linalg.norm(b) * 1.01

@@ -155,7 +155,8 @@ def timing_notes(t) -> list[str]:
             "interpreter's before the row, per bubble. The thesis's figures were measured on "
             f"{t['thesis_hardware']}.",
             "",
-            f"numba kernels: a fresh interpreter's import and first step took "
+            f"numba kernels: a fresh interpreter's import and first two steps (one on the "
+            "large foams' parallel CG) took "
             f"{_fmt(c.get('first_run_s'))} s with an empty numba cache (the first run on a "
             f"machine, every kernel compiled) and {_fmt(c.get('cached_s'))} s with the cache "
             "that left."]

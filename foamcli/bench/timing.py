@@ -256,15 +256,19 @@ t = time.perf_counter()
 from foamcli.bench.timing import bench_model
 from foamcli.sim.model import initial_state
 from foamcli.sim.solver import FoamSolver
+from foamcli.sim import blockcg
 model = bench_model(30)
 solver = FoamSolver(model)
-solver.step(initial_state(model))
+state = solver.step(initial_state(model))
+blockcg.PARALLEL_MIN_BUBBLES = 0     # a step on the large foams' parallel CG too: every kernel
+solver.step(state)
 print(time.perf_counter() - t)
 """
 
 
 def compile_seconds() -> dict:
-    """Seconds to import foamsim and take a first step in a fresh interpreter: with an
+    """Seconds to import foamsim and take a first step (and one on the parallel CG of
+    large foams, so that every kernel is compiled) in a fresh interpreter: with an
     empty numba cache (the first run on a machine: every kernel compiled), then with the
     cache that run left."""
     out = {}
