@@ -116,6 +116,30 @@ def test_a_few_fast_bubbles_have_their_own_pairs_listed_again():
     assert finder.list_builds == 1 and finder.relists >= 10
 
 
+def test_relisting_merges_the_fast_bubbles_pairs_as_numpy_would():
+    """sim/grid.relisted (a relist's merge, compiled) against the same in numpy: the old
+    pairs of no fast bubble and the fast bubbles' fresh rows (a pair of two fast ones
+    twice), as sorted unique keys."""
+    from foamcli.sim.grid import pairs_within, relisted
+    rng = np.random.default_rng(12)
+    n = 500
+    p = rng.uniform(-0.3, 0.3, (n, 3))
+    r = rng.uniform(0.03, 0.06, n)
+    alive = np.ones(n, bool)
+    i, j = pairs_within(p, r, 0.02, alive)
+    fast = np.sort(rng.choice(n, 60, replace=False))
+    p[fast] += rng.normal(0, 0.03, (60, 3))
+    a, b = pairs_within(p, r, 0.02, alive, rows=fast)
+    is_fast = np.zeros(n, bool)
+    is_fast[fast] = True
+    fresh = np.minimum(a, b) * n + np.maximum(a, b)
+    old = (i * n + j)[~(is_fast[i] | is_fast[j])]
+    want = np.unique(np.concatenate([old, fresh]))
+    got_i, got_j = relisted(n, i, j, is_fast, a, b)
+    assert np.array_equal(got_i * n + got_j, want)
+    assert np.count_nonzero(is_fast[a] & is_fast[b]) > 0 and len(old) > len(fresh) > 0
+
+
 def test_overlaps_stay_exact_while_only_pairs_near_touching_are_rechecked():
     """A resting foam re-checks only candidates within OVERLAP_MARGIN of touching; pairs
     that cross r_i + r_j by tiny motions must still come and go exactly."""

@@ -174,3 +174,45 @@ def overlap_pass(p, r, i, j, margin):
             slack[near] = abs(gap[t])
             near += 1
     return keep, ki, kj, close, slack
+
+
+@nb.njit(cache=True)
+def relisted(n, i, j, is_fast, a, b):
+    """The candidate pairs (i, j) (sorted, i < j) with the pairs of the fast bubbles
+    replaced by (a, b) (pairs_within's rows of them: a fast, every partner b): sorted,
+    each pair once, as (i, j) arrays. A pair of two fast bubbles comes in both their
+    rows, and is kept from the lower one's. Counted into rows, then each row sorted."""
+    count = np.zeros(n + 1, np.int64)
+    for t in range(len(i)):
+        if not (is_fast[i[t]] or is_fast[j[t]]):
+            count[i[t] + 1] += 1
+    for t in range(len(a)):
+        lo, hi = min(a[t], b[t]), max(a[t], b[t])
+        if a[t] < b[t] or not is_fast[b[t]]:      # else: (b, a) comes from b's own row
+            count[lo + 1] += 1
+    for row in range(n):
+        count[row + 1] += count[row]
+    fill = count[:n].copy()
+    out_j = np.empty(count[n], j.dtype)
+    for t in range(len(i)):
+        if not (is_fast[i[t]] or is_fast[j[t]]):
+            out_j[fill[i[t]]] = j[t]
+            fill[i[t]] += 1
+    for t in range(len(a)):
+        lo, hi = min(a[t], b[t]), max(a[t], b[t])
+        if a[t] < b[t] or not is_fast[b[t]]:
+            out_j[fill[lo]] = hi
+            fill[lo] += 1
+    out_i = np.empty(count[n], i.dtype)
+    for row in range(n):
+        # two sorted runs (its old pairs, then the fast partners above it, in turn): an
+        # insertion sort moves only the few of the second (np.sort per row cost 5x)
+        for t in range(count[row], count[row + 1]):
+            out_i[t] = row
+            v = out_j[t]
+            s = t
+            while s > count[row] and out_j[s - 1] > v:
+                out_j[s] = out_j[s - 1]
+                s -= 1
+            out_j[s] = v
+    return out_i, out_j

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grid import overlap_pass, pairs_within
+from .grid import overlap_pass, pairs_within, relisted
 
 SKIN = 0.3                   # Verlet skin, in units of the largest radius
 RELIST_FRACTION = 0.1        # more bubbles than this share moving a third of it: a new list
@@ -78,17 +78,14 @@ class NeighbourList:
         return self._cand
 
     def _relist(self, p, r, alive, fast):
-        """The candidate pairs with the pairs of bubbles ``fast`` listed again at p."""
+        """The candidate pairs with the pairs of bubbles ``fast`` listed again at p
+        (grid.relisted: merged in one pass, by rows)."""
         n = len(r)
         a, b = pairs_within(p, r, self.skin, alive, rows=fast)
-        fresh = np.unique(np.minimum(a, b) * n + np.maximum(a, b))   # two fast ones: twice
-        i, j = self._cand
         is_fast = np.zeros(n, bool)
         is_fast[fast] = True
-        old = (i * n + j)[~(is_fast[i] | is_fast[j])]
-        key = np.concatenate([old, fresh])
-        key.sort(kind="stable")                     # two sorted runs: timsort merges them
-        return key // n, key % n
+        i, j = self._cand
+        return relisted(n, i, j, is_fast, a, b)
 
     def overlapping(self, p: np.ndarray, alive: np.ndarray, radii: np.ndarray | None = None):
         """Pairs (i < j) of alive bubbles with |p_j - p_i| < r_i + r_j, sorted.
