@@ -177,6 +177,28 @@ def test_the_cells_carried_to_the_next_positions_are_numpy_s():
     assert np.count_nonzero(want) > n // 2
 
 
+def test_the_pressure_system_s_faces_are_numpy_s():
+    """walls/cellpass.pressure_faces (the enclosed cells' system's faces and the pull of
+    known pressures on its right-hand side) against the same in numpy, bit for bit."""
+    from foamcli.walls.cellpass import pressure_faces
+    p, r, i, j = random_cluster(80, 4, spread=0.07)
+    n = len(r)
+    rng = np.random.default_rng(2)
+    unknown = rng.uniform(size=n) < 0.6
+    u = np.flatnonzero(unknown)
+    where = np.full(n, -1)
+    where[u] = np.arange(len(u))
+    area, P = rng.uniform(0.0, 1e-3, len(i)), 1.0 / r
+    inner = unknown[i] & unknown[j]
+    i_only, j_only = unknown[i] & ~unknown[j], unknown[j] & ~unknown[i]
+    want = (np.bincount(where[i[i_only]], (area * P[j])[i_only], len(u))
+            + np.bincount(where[j[j_only]], (area * P[i])[j_only], len(u)))
+    a, b, w, known = pressure_faces(where, i, j, area, P, len(u))
+    assert np.array_equal(a, where[i[inner]]) and np.array_equal(b, where[j[inner]])
+    assert np.array_equal(w, area[inner]) and np.array_equal(known, want)
+    assert np.count_nonzero(inner) > 10 and np.count_nonzero(i_only | j_only) > 10
+
+
 def test_enclosed_pressures_by_cg_from_any_start_are_the_direct_solve_s(monkeypatch):
     """The enclosed cells' pressures (walls/cells.pressures) by conjugate gradients — as
     large foams solve them — from 1/R and from the last step's pressures (a warm start,

@@ -4,10 +4,12 @@ preconditioner.
 
 An iteration is three passes over the rows, each dealt out to the threads in ``parts``
 shares: the product q = A p with p·q, the updates of x and r with r·M⁻¹r and r·r, and
-the new direction p = M⁻¹r + beta p. In Python, each of those was a numpy call or a
-thread pool's round (~0.45 ms an iteration of a moving 10,000-bubble foam's ~1.1 ms,
-beside the product). The dot products are summed share by share in order: the same bits
-for the same number of shares (parallel.threads), whatever the threads' timing.
+the new direction p = M⁻¹r + beta p. In Python each of those was a numpy call or a
+thread pool's round: a moving 10,000-bubble foam's iteration took 0.82-0.96 ms there and
+takes 0.54-0.81 ms here (interleaved runs; scipy's product alone, banded on two
+threads, 0.64 ms, this one 0.47 ms). The dot products are summed share by share in
+order: the same bits for the same number of shares (parallel.threads), whatever the
+threads' timing.
 
 Compiled twice from one source: serial for small systems (a parallel region costs more
 than their rows), parallel for large ones.

@@ -149,3 +149,29 @@ def moved_volume(n, p, p_next, i, j, area, share):
         gain_i[a] += grow * (1.0 - share[t])
         gain_j[b] += grow * share[t]
     return gain_i + gain_j
+
+
+@nb.njit(cache=True)
+def pressure_faces(where, i, j, area, P, k):
+    """The faces (i, j) of the enclosed cells' pressure system (cells.pressures) over
+    the k unknown cells, where[c] their index (-1: a known pressure): the faces between
+    two unknown ones, (a, b, area) in their indices; and what each unknown cell's faces
+    to known ones add to its right-hand side, Σ area P_known, (k,). Sums in numpy's
+    order (bincount over the faces in turn, the i ends' plus the j ends')."""
+    m = len(i)
+    a = np.empty(m, np.int64)
+    b = np.empty(m, np.int64)
+    w = np.empty(m)
+    gain_i = np.zeros(k)
+    gain_j = np.zeros(k)
+    inner = 0
+    for t in range(m):
+        wa, wb = where[i[t]], where[j[t]]
+        if wa >= 0 and wb >= 0:
+            a[inner], b[inner], w[inner] = wa, wb, area[t]
+            inner += 1
+        elif wa >= 0:
+            gain_i[wa] += area[t] * P[j[t]]
+        elif wb >= 0:
+            gain_j[wb] += area[t] * P[i[t]]
+    return a[:inner], b[:inner], w[:inner], gain_i + gain_j

@@ -37,7 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .cellpass import cap_pass, face_sums, symmetric_csr
+from .cellpass import cap_pass, face_sums, pressure_faces, symmetric_csr
 from .disk import CHUNK, Boundary, _area_share, boundary, lens_volume, moments, solid_angle
 
 
@@ -166,12 +166,9 @@ def pressures(R, weight, i, j, area, total, edges, start=None) -> np.ndarray:
     where[u] = np.arange(len(u))
     tie = (weight[u] / (1.0 - weight[u]) + 1e-9) * total[u]
     rhs = 0.25 * edges[u] + tie * P[u]
-    inner = unknown[i] & unknown[j]
     # the faces to known pressures move to the right-hand side
-    i_only, j_only = unknown[i] & ~unknown[j], unknown[j] & ~unknown[i]
-    rhs += (np.bincount(where[i[i_only]], (area * P[j])[i_only], len(u))
-            + np.bincount(where[j[j_only]], (area * P[i])[j_only], len(u)))
-    a, b, w = where[i[inner]], where[j[inner]], area[inner]
+    a, b, w, known = pressure_faces(where, i, j, area, P, len(u))
+    rhs += known
     A = sp.csr_matrix(symmetric_csr(len(u), a, b, -w, total[u] + tie)[::-1], shape=(len(u), len(u)))
     if len(u) <= DIRECT_PRESSURES:
         P[u] = spla.spsolve(A.tocsc(), rhs)
