@@ -2,6 +2,7 @@
 volumes, free areas and derivatives against independent estimates, the clusters against
 Surface Evolver (tests/references/evolver.json, made by tools/evolver/run_evolver.py with
 Debian's evolver-nox: the tests need no Evolver), and failing well."""
+import copy
 import json
 import os
 import re
@@ -134,7 +135,7 @@ def test_the_compiled_cell_passes_are_numpy_s():
     _, geo = face_geometry(p, r, i, j)
     got = cells(r, np.ones(n, bool), i, j, geo)
     on = np.flatnonzero(geo.area > 0)
-    f, a, b = geo.take(on), i[on], j[on]
+    f, a, b = copy.deepcopy(geo).take_in_place(on), i[on], j[on]
     outside = np.zeros(n, bool)
     outside[a[f.h_i <= 0]] = outside[b[f.h_j <= 0]] = True
     free = np.clip(r ** 2 * (4 * np.pi * ~outside - np.bincount(a, f.omega_i, n)

@@ -121,8 +121,11 @@ class ContactFinder:
                 if geometry is not None:
                     # where every pair is decided again (a foam on the move), none is carried
                     carry = len(old_key) and not np.all(dirty[i] | dirty[j])
-                    geometry = geometry.take(at) if carry else FaceGeometry.empty(len(key))
-                    self._geometry = geometry                  # the old copy can go now
+                    if carry:
+                        geometry.take_in_place(at)
+                    else:                                      # the old can go first
+                        self._geometry = geometry = None
+                        geometry = self._geometry = FaceGeometry.empty(len(key))
                 if self._hiders is not None and self._hiders_of is old_key and len(old_key):
                     # carried with the same match (take: 6x faster than a fancy index here)
                     self._hiders = np.take(self._hiders, at, axis=0)
@@ -187,6 +190,7 @@ class ContactFinder:
     def _graph_of(self, key, i, j):
         """The overlap graph of pairs (i, j) (keys ``key``), kept while they stay."""
         if self._graph is None or not (self._graph[0] is key or np.array_equal(self._graph[0], key)):
+            self._graph = None                                 # the old can go first
             self._graph = (key, *overlap_graph(i, j, len(self.r), with_pairs=True))
         return self._graph
 

@@ -68,6 +68,7 @@ class NeighbourList:
             if len(fast) > RELIST_FRACTION * np.count_nonzero(alive):
                 fast = None
         if fast is None:
+            self._cand = self._overlap = None          # the old lists can go first
             self._cand = pairs_within(p, r, self.skin, alive)
             self._list_p, self._list_r, self._list_alive = p.copy(), r.copy(), alive.copy()
             self.list_builds += 1
@@ -101,6 +102,7 @@ class NeighbourList:
         drift2 = (np.max(_drift2(p, ov.p, r, ov.r), initial=0.0)
                   if ov is not None and ov.candidates is self._cand else np.inf)
         if drift2 > (0.5 * margin) ** 2:
+            self._overlap = ov = None                  # the old pass can go first
             keep, ki, kj, near, slack = overlap_pass(p, r, i, j, margin)
             order = np.argsort(slack)                            # nearest to touching first
             self._overlap = _OverlapPass(self._cand, p.copy(), r.copy(), keep, near[order],

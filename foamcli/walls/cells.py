@@ -68,9 +68,14 @@ class FaceGeometry:
     def empty(m: int) -> "FaceGeometry":
         return FaceGeometry(*(np.zeros(m) for _ in range(11)))
 
-    def take(self, at) -> "FaceGeometry":
-        """The pairs ``at`` (indices), a new FaceGeometry."""
-        return FaceGeometry(*(getattr(self, f).take(at) for f in self.__dataclass_fields__))
+    def take_in_place(self, at) -> "FaceGeometry":
+        """Only the pairs ``at`` (indices), in that order; returns self. Field by field,
+        so that one old field at a time lives beside its new one: a moving foam's pairs
+        change every step, and the whole old geometry beside the new was ~2.3 kB a
+        bubble of its peak memory."""
+        for f in self.__dataclass_fields__:
+            setattr(self, f, getattr(self, f).take(at))
+        return self
 
     def put(self, at, other: "FaceGeometry") -> None:
         for f in self.__dataclass_fields__:
