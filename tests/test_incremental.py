@@ -315,3 +315,22 @@ def test_the_pairs_around_moved_bubbles_are_those_the_walls_depend_on(settling_f
         got = pairs_around(indptr, indices, pair, moved, len(i))
         np.testing.assert_array_equal(got, expected)
         assert (len(got) > 0) == (count > 0)
+
+
+def test_the_frame_offsets_are_numpy_s():
+    """sim/rigid.frame_offsets (each bubble's squared distance from its reference in two
+    frames, the finder's test of a fitted rigid motion) against the numpy statement."""
+    from foamcli.sim.rigid import fit_rigid, frame_offsets
+    rng = np.random.default_rng(5)
+    ref = rng.uniform(-0.3, 0.3, (500, 3))
+    angle = 0.3
+    turn = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    now = ref @ turn.T + [0.1, -2.0, 0.5] + rng.normal(0, 1e-4, ref.shape)
+    fitted, c_ref, c_now = fit_rigid(ref, now)
+    frames = [(fitted, c_now - c_ref @ fitted.T), (np.eye(3), np.zeros(3))]
+    got = frame_offsets(now, ref, *frames[0], *frames[1])
+    for (rotation, shift), offsets in zip(frames, got):
+        want = np.sum(((now - shift) @ rotation - ref) ** 2, axis=1)
+        # atol: the rounding of coordinates of ~0.3 m in offsets of ~1e-4 m, squared
+        np.testing.assert_allclose(offsets, want, rtol=1e-12, atol=1e-18)
+    assert np.median(got[0]) < 1e-6 < np.median(got[1])        # the fit carries them home

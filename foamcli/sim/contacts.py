@@ -21,7 +21,7 @@ from ..walls.cells import Cells, FaceGeometry, cells
 from ..walls.kernels import decide, no_hiders
 from ..walls.pairs import match_sorted, overlap_graph, pairs_around
 from .neighbours import NeighbourList
-from .rigid import fit_rigid
+from .rigid import fit_rigid, frame_offsets
 from .springs import SpringSet
 
 REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
@@ -174,15 +174,17 @@ class ContactFinder:
         both = alive & last[1]
         if np.count_nonzero(both) < 1:
             return (p - self.frame[1]) @ self.frame[0]
-        before, now = last[0][both], p[both]
+        if both.all():                                       # no copies where all are alive
+            before, now, ref = last[0], p, self._vis_p
+        else:
+            before, now, ref = last[0][both], p[both], self._vis_p[both]
         turn, c_before, c_now = fit_rigid(before, now)       # now - c_now ≈ turn (before - c_before)
         rotation, shift = self.frame
         moved = (turn @ rotation, turn @ (shift - c_before) + c_now)
-        ref = self._vis_p[both]
-
-        def off(frame):
-            return float(np.median(np.sum(((now - frame[1]) @ frame[0] - ref) ** 2, axis=1)))
-        if off(moved) < 0.25 * off(self.frame):
+        # each bubble's squared distance from its reference in either frame
+        off_moved, off_kept = frame_offsets(np.ascontiguousarray(now), np.ascontiguousarray(ref),
+                                            *moved, rotation, shift)
+        if np.median(off_moved) < 0.25 * np.median(off_kept):
             self.frame = moved
         rotation, shift = self.frame
         return (p - shift) @ rotation

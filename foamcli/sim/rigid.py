@@ -1,6 +1,7 @@
 """The rigid motion that best carries one set of positions onto another (Kabsch)."""
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 
@@ -20,3 +21,27 @@ def internal_moves(before: np.ndarray, now: np.ndarray) -> np.ndarray:
         return np.linalg.norm((now - now.mean(axis=0)) - (before - before.mean(axis=0)), axis=1)
     turn, c_before, c_now = fit_rigid(before, now)
     return np.linalg.norm((now - c_now) - (before - c_before) @ turn.T, axis=1)
+
+
+@nb.njit(cache=True, inline="always")
+def _offset(now, ref, k, rot, shift):
+    x0, x1, x2 = now[k, 0] - shift[0], now[k, 1] - shift[1], now[k, 2] - shift[2]
+    total = 0.0
+    for c in range(3):
+        y = x0 * rot[0, c] + x1 * rot[1, c] + x2 * rot[2, c] - ref[k, c]
+        total += y * y
+    return total
+
+
+@nb.njit(cache=True)
+def frame_offsets(now, ref, rotation_a, shift_a, rotation_b, shift_b):
+    """|(now_k - shift) rotation - ref_k|² of each row k (k, 3), for two frames (rotation
+    (3, 3), shift (3,)) at once: ((k,), (k,)). One pass instead of numpy's eight
+    temporaries a frame (~0.9 ms a step of a 10,000-bubble foam, contacts._body)."""
+    m = len(now)
+    out_a = np.empty(m)
+    out_b = np.empty(m)
+    for k in range(m):
+        out_a[k] = _offset(now, ref, k, rotation_a, shift_a)
+        out_b[k] = _offset(now, ref, k, rotation_b, shift_b)
+    return out_a, out_b
