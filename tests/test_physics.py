@@ -248,44 +248,57 @@ def test_coincident_centres_are_pushed_apart_without_nan():
 
 @pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
 def test_compiled_products_equal_the_matrix(monkeypatch, parallel):
-    """CG's compiled BSR product (sim/blockcg.py), serial and shared out among threads,
-    equals scipy's, on a system with springs and on one with a row of no springs."""
-    import scipy.sparse as sp
+    """The implicit system's symmetric form (sim/blockcg.py, the compiled CG's), serial and
+    shared out among threads, is its BSR matrix: the same product as scipy's, on a system
+    with springs and on one with a bubble of no springs; and its product leaves its
+    scratch as it found it (a second product is the first)."""
     from foamcli.sim import blockcg
     monkeypatch.setattr(blockcg, "PARALLEL_MIN_BUBBLES", 1 if parallel else 10 ** 9)
     monkeypatch.setattr(blockcg, "threads", lambda: 3)
     model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
-    A, b, diag = FoamSolver(model).build_system(initial_state(model))
+    solver = FoamSolver(model)
+    A, b, diag = solver.build_system(initial_state(model))
+    sym = solver.assembler.symmetric_of(A)
+    assert sym is not None and sym.shape == A.shape and len(sym.i) > 300
     x = np.random.default_rng(0).normal(size=A.shape[0])
     want = A @ x
-    np.testing.assert_allclose(blockcg.product(A, x), want, rtol=0, atol=1e-14 * np.abs(want).max())
-    lone = sp.bsr_matrix(sp.block_diag([A, sp.identity(3)]).tocsr(), blocksize=(3, 3))
+    got = blockcg.product(sym, x)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-14 * np.abs(want).max())
+    assert np.array_equal(blockcg.product(sym, x), got)
+    np.testing.assert_allclose(sym.diag, diag, rtol=0, atol=0)
+    lone = blockcg.SymmetricBlocks(sym.i, sym.j, sym.coef,
+                                   np.concatenate([sym.diag, 2.0 * np.eye(3)[None]]))
     y = np.concatenate([x, [1.0, 2.0, 3.0]])
-    np.testing.assert_allclose(blockcg.product(lone, y), lone @ y, rtol=0,
-                               atol=1e-14 * np.abs(want).max())
+    np.testing.assert_allclose(blockcg.product(lone, y), np.concatenate([want, [2.0, 4.0, 6.0]]),
+                               rtol=0, atol=1e-14 * np.abs(want).max())
+    assert solver.assembler.symmetric_of(A.copy()) is None      # another matrix: no form
 
 
 @pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
 def test_compiled_cg_takes_the_steps_of_plain_cg(monkeypatch, parallel):
     """The compiled Jacobi CG (sim/blockcg.py, the scene default's) against the same
-    iterations in numpy (linear._conjugate_gradients over _Vectors): the same number of
-    iterations (or one apart: the sums' order differs) to the same answer, the residual
-    it reports the true one, and a system that is not positive definite unconverged."""
+    iterations in numpy (linear._conjugate_gradients over _Vectors, scipy's products of
+    the BSR matrix): the same number of iterations (or one apart: the sums' order
+    differs) to the same answer, the residual it reports the true one, and a system that
+    is not positive definite unconverged."""
     from foamcli.sim import blockcg, linear
     monkeypatch.setattr(blockcg, "PARALLEL_MIN_BUBBLES", 1 if parallel else 10 ** 9)
     monkeypatch.setattr(blockcg, "threads", lambda: 3)
     model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
-    A, b, diag = FoamSolver(model).build_system(initial_state(model))
+    solver = FoamSolver(model)
+    A, b, diag = solver.build_system(initial_state(model))
+    sym = solver.assembler.symmetric_of(A)
     x0 = np.zeros_like(b)
     vectors = linear._Vectors(lambda v: A @ v, linear._jacobi(diag), b, x0, None)
     its, _, ok = linear._conjugate_gradients(vectors, float(np.linalg.norm(b)), 1e-10, 500)
-    compiled, info = ConjugateGradients(1e-10, 500, "jacobi").solve(A, b, x0, diag)
+    compiled, info = ConjugateGradients(1e-10, 500, "jacobi").solve(A, b, x0, diag, symmetric=sym)
     assert ok and info.converged and its > 20
     assert abs(info.iterations - its) <= 1
     np.testing.assert_allclose(compiled, vectors.x, rtol=0, atol=1e-9 * np.abs(vectors.x).max())
     true = np.linalg.norm(b - A @ compiled) / np.linalg.norm(b)
     assert true <= 1e-10 * 1.01 and info.residual == pytest.approx(true, rel=1e-2)
-    _, bad = ConjugateGradients(1e-10, 500, "jacobi").solve(-A, b, x0, -diag)
+    negative = blockcg.SymmetricBlocks(sym.i, sym.j, -sym.coef, -sym.diag)
+    _, bad = ConjugateGradients(1e-10, 500, "jacobi").solve(-A, b, x0, -diag, symmetric=negative)
     assert not bad.converged
 
 

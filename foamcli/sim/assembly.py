@@ -84,10 +84,11 @@ def _spring(p, a, b, rest):
 
 @nb.njit(cache=True, parallel=True)
 def spring_pass(p, i, j, weight, rest, k_s, clamped, h, c_lap, lap, blocks, at_ij, at_ji, data,
-                force, parts):
+                coef, force, parts):
     """Each spring's force f_ij into force (m, 3) and, with ``blocks``, its block A_ij
-    into data (BSR, (n + 2m, 3, 3)) at at_ij and at_ji; lap (m,): the normalised
-    Laplacian's weights."""
+    into data (BSR, (n + 2m, 3, 3)) at at_ij and at_ji and its six numbers (a symmetric
+    block: xx, xy, xz, yy, yz, zz) into coef (m, 6); lap (m,): the normalised Laplacian's
+    weights."""
     m = len(i)
     parts = max(1, min(m, parts))
     for part in nb.prange(parts):
@@ -109,6 +110,11 @@ def spring_pass(p, i, j, weight, rest, k_s, clamped, h, c_lap, lap, blocks, at_i
                     for y in range(3):
                         data[row, x, y] = u[x] * u[y] * scale
                     data[row, x, x] -= iso
+            at = 0
+            for x in range(3):
+                for y in range(x, 3):
+                    coef[s, at] = data[at_ij[s], x, y]
+                    at += 1
 
 
 @nb.njit(cache=True, parallel=True)

@@ -1,15 +1,19 @@
 """CG on the implicit system, Jacobi-preconditioned, compiled (numba): linear.py's loop for
-the BSR matrix of 3 x 3 blocks that system.py builds, with the scene default
-preconditioner.
+the matrix of 3 x 3 blocks that system.py builds, with the scene default preconditioner.
 
-An iteration is three passes over the rows, each dealt out to the threads in ``parts``
-shares: the product q = A p with p·q, the updates of x and r with r·M⁻¹r and r·r, and
-the new direction p = M⁻¹r + beta p. In Python each of those was a numpy call or a
-thread pool's round: a moving 10,000-bubble foam's iteration took 0.82-0.96 ms there and
-takes 0.54-0.81 ms here (interleaved runs; scipy's product alone, banded on two
-threads, 0.64 ms, this one 0.47 ms). The dot products are summed share by share in
-order: the same bits for the same number of shares (parallel.threads), whatever the
-threads' timing.
+The loop reads the matrix in its symmetric form (SymmetricBlocks): each spring's block
+once, as the six numbers of a symmetric 3 x 3, with its two ends, and each bubble's
+diagonal block. That is a third of the BSR matrix's bytes (two full blocks and two column
+indices a spring), and the product is bound by its reads: a 10,000-bubble foam's 0.62 ->
+0.31-0.42 ms settled, 0.69 -> 0.33 ms moving. The BSR matrix stays for everything else
+(the other preconditioners, the direct solve, the largest foams' banded CG).
+
+An iteration is four passes: the springs' products scattered into one buffer per thread
+(each owns a share of the springs), the rows' diagonal blocks plus those buffers with
+p·q, the updates of x and r with r·M⁻¹r and r·r, and the new direction p = M⁻¹r + beta p.
+The sums go share by share in order: the same bits for the same number of threads
+(parallel.threads), whatever their timing. A moving 10,000-bubble foam's iteration took
+0.82-0.96 ms in numpy, 0.54-0.81 ms on the BSR matrix compiled.
 
 Compiled twice from one source: serial for small systems (a parallel region costs more
 than their rows), parallel for large ones.
@@ -17,6 +21,7 @@ than their rows), parallel for large ones.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
@@ -24,25 +29,70 @@ import numpy as np
 from ..parallel import threads
 
 PARALLEL_MIN_BUBBLES = 5_000        # from this size the passes run on every core
+MAX_SCATTERS = 4                    # springs' shares (one (3n,) buffer each) at most
 
 
-def _product(indptr, indices, data, x, out, parts):
-    """out = A x for the BSR matrix (indptr, indices (unsigned), data (blocks, 3, 3));
-    returns x·out."""
-    rows = len(indptr) - 1
+@dataclass
+class SymmetricBlocks:
+    """A symmetric matrix of 3 x 3 blocks, 3n x 3n: the implicit system (system.py).
+
+    Off the diagonal, spring s's block at (i[s], j[s]) and its transpose at (j[s], i[s]),
+    both the symmetric coef[s] = (a00, a01, a02, a11, a12, a22); on it, diag (n, 3, 3)."""
+    i: np.ndarray            # (m,) uint32
+    j: np.ndarray            # (m,) uint32
+    coef: np.ndarray         # (m, 6)
+    diag: np.ndarray         # (n, 3, 3)
+    _scratch: np.ndarray | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return 3 * len(self.diag), 3 * len(self.diag)
+
+    def scratch(self, shares: int) -> np.ndarray:
+        """(shares, 3n) zeros for the products, kept (each product leaves them zero: a
+        fresh one each time cost its page faults)."""
+        if self._scratch is None or self._scratch.shape != (shares, self.shape[0]):
+            self._scratch = np.zeros((shares, self.shape[0]))
+        return self._scratch
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        return product(self, x)
+
+
+def _product(i, j, coef, diag, x, out, scratch, parts):
+    """out = A x for the SymmetricBlocks (i, j, coef, diag); returns x·out. scratch
+    (k, 3n): zeros, one row per share of the springs, left zero."""
+    m, rows, k = len(i), len(diag), scratch.shape[0]
+    for part in nb.prange(k):
+        y = scratch[part]
+        for s in range(part * m // k, (part + 1) * m // k):
+            a, b = 3 * i[s], 3 * j[s]
+            c00, c01, c02 = coef[s, 0], coef[s, 1], coef[s, 2]
+            c11, c12, c22 = coef[s, 3], coef[s, 4], coef[s, 5]
+            xa0, xa1, xa2 = x[a], x[a + 1], x[a + 2]
+            xb0, xb1, xb2 = x[b], x[b + 1], x[b + 2]
+            y[a] += c00 * xb0 + c01 * xb1 + c02 * xb2
+            y[a + 1] += c01 * xb0 + c11 * xb1 + c12 * xb2
+            y[a + 2] += c02 * xb0 + c12 * xb1 + c22 * xb2
+            y[b] += c00 * xa0 + c01 * xa1 + c02 * xa2
+            y[b + 1] += c01 * xa0 + c11 * xa1 + c12 * xa2
+            y[b + 2] += c02 * xa0 + c12 * xa1 + c22 * xa2
     partial = np.zeros(parts)
     for part in nb.prange(parts):
         acc = 0.0
-        for b in range(part * rows // parts, (part + 1) * rows // parts):
-            y0, y1, y2 = 0.0, 0.0, 0.0
-            for k in range(indptr[b], indptr[b + 1]):
-                c = 3 * indices[k]
-                x0, x1, x2 = x[c], x[c + 1], x[c + 2]
-                y0 += data[k, 0, 0] * x0 + data[k, 0, 1] * x1 + data[k, 0, 2] * x2
-                y1 += data[k, 1, 0] * x0 + data[k, 1, 1] * x1 + data[k, 1, 2] * x2
-                y2 += data[k, 2, 0] * x0 + data[k, 2, 1] * x1 + data[k, 2, 2] * x2
-            out[3 * b], out[3 * b + 1], out[3 * b + 2] = y0, y1, y2
-            acc += x[3 * b] * y0 + x[3 * b + 1] * y1 + x[3 * b + 2] * y2
+        for r in range(part * rows // parts, (part + 1) * rows // parts):
+            t = 3 * r
+            x0, x1, x2 = x[t], x[t + 1], x[t + 2]
+            y0 = diag[r, 0, 0] * x0 + diag[r, 0, 1] * x1 + diag[r, 0, 2] * x2
+            y1 = diag[r, 1, 0] * x0 + diag[r, 1, 1] * x1 + diag[r, 1, 2] * x2
+            y2 = diag[r, 2, 0] * x0 + diag[r, 2, 1] * x1 + diag[r, 2, 2] * x2
+            for q in range(k):
+                y0 += scratch[q, t]
+                y1 += scratch[q, t + 1]
+                y2 += scratch[q, t + 2]
+                scratch[q, t], scratch[q, t + 1], scratch[q, t + 2] = 0.0, 0.0, 0.0
+            out[t], out[t + 1], out[t + 2] = y0, y1, y2
+            acc += x0 * y0 + x1 * y1 + x2 * y2
         partial[part] = acc
     total = 0.0
     for part in range(parts):
@@ -50,7 +100,7 @@ def _product(indptr, indices, data, x, out, parts):
     return total
 
 
-def _cg(indptr, indices, data, inv, b, x, r, rtol, max_iter, parts):
+def _cg(i, j, coef, diag, inv, b, x, r, rtol, max_iter, scratch, parts):
     """Jacobi-preconditioned CG on x in place from the residual r = b - A x (both
     written): (iterations, ||r|| / ||b||, converged); stops at ||r|| <= rtol ||b||, as
     linear._conjugate_gradients."""
@@ -82,7 +132,7 @@ def _cg(indptr, indices, data, inv, b, x, r, rtol, max_iter, parts):
             return it, (rnorm / bnorm if bnorm > 0.0 else 0.0), True
         if it == max_iter:
             break
-        pq = _product_inline(indptr, indices, data, p, q, parts)
+        pq = _product_inline(i, j, coef, diag, p, q, scratch, parts)
         if not pq > 0.0:                       # not positive definite, or NaN
             break
         alpha = rz / pq
@@ -115,35 +165,32 @@ _cg_serial = nb.njit(cache=True)(_cg)
 _cg_parallel = nb.njit(cache=True, parallel=True)(_cg)
 
 
-def _shares(rows: int) -> tuple[bool, int]:
-    """(parallel, parts) for a system of this many block rows."""
+def _shares(rows: int) -> tuple[bool, int, int]:
+    """(parallel, parts of the rows, shares of the springs) for a system of this many
+    block rows."""
     k = threads()
-    return (True, 4 * k) if k > 1 and rows >= PARALLEL_MIN_BUBBLES else (False, 1)
+    if k > 1 and rows >= PARALLEL_MIN_BUBBLES:
+        return True, 4 * k, min(k, MAX_SCATTERS)
+    return False, 1, 1
 
 
-def _unsigned(indices: np.ndarray) -> np.ndarray:
-    # numba tests a signed index for wrapping round (-1: the last), a branch in the
-    # product's inner loop: the int32 column indices read as uint32 (a view, no copy)
-    return indices.view(np.uint32) if indices.dtype == np.int32 else indices.astype(np.uint64)
-
-
-def product(A, x: np.ndarray) -> np.ndarray:
-    """A x for a BSR matrix of 3 x 3 blocks, compiled."""
-    parallel, parts = _shares(A.shape[0] // 3)
+def product(A: SymmetricBlocks, x: np.ndarray) -> np.ndarray:
+    """A x, compiled."""
+    parallel, parts, scatters = _shares(len(A.diag))
     out = np.empty(A.shape[0])
     (_product_parallel if parallel else _product_serial)(
-        A.indptr, _unsigned(A.indices), A.data, np.ascontiguousarray(x, float), out, parts)
+        A.i, A.j, A.coef, A.diag, np.ascontiguousarray(x, float), out, A.scratch(scatters), parts)
     return out
 
 
-def jacobi_cg(A, b: np.ndarray, x0: np.ndarray, r0: np.ndarray | None, inv: np.ndarray,
-              rtol: float, max_iter: int):
-    """CG for A x = b (A: BSR of 3 x 3 blocks) from x0 (and its residual r0, if known)
-    with the preconditioner 1 / diagonal ``inv``: (x, iterations, ||r|| / ||b||, converged)."""
+def jacobi_cg(A: SymmetricBlocks, b: np.ndarray, x0: np.ndarray, r0: np.ndarray | None,
+              inv: np.ndarray, rtol: float, max_iter: int):
+    """CG for A x = b from x0 (and its residual r0, if known) with the preconditioner
+    1 / diagonal ``inv``: (x, iterations, ||r|| / ||b||, converged)."""
     x = np.array(x0, dtype=float).ravel()
     r = b - product(A, x) if r0 is None else np.array(r0, dtype=float).ravel()
-    parallel, parts = _shares(A.shape[0] // 3)
+    parallel, parts, scatters = _shares(len(A.diag))
     iterations, residual, converged = (_cg_parallel if parallel else _cg_serial)(
-        A.indptr, _unsigned(A.indices), A.data, inv, np.ascontiguousarray(b, float), x, r,
-        float(rtol), int(max_iter), parts)
+        A.i, A.j, A.coef, A.diag, inv, np.ascontiguousarray(b, float), x, r, float(rtol),
+        int(max_iter), A.scratch(scatters), parts)
     return x, iterations, residual, converged

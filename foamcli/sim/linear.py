@@ -3,11 +3,12 @@ thesis did with ViennaCL, or a direct sparse LU solve for comparison.
 
 The solver is chosen once (linear_solver), as scipy's solve_ivp picks its method: a CG
 solver knows its tolerance, iteration limit and preconditioner. The implicit system
-(a BSR matrix of 3 x 3 blocks) with the scene default Jacobi preconditioner is solved by
-one compiled loop (blockcg.py) up to BANDED_CG_MIN_BUBBLES; every other case by
-_conjugate_gradients over a set of vectors that knows how to form its products and
-updates: all rows at once (_Vectors, the products compiled for the BSR system), or each
-thread one band of rows with scipy's products (_BandedVectors, for the largest foams).
+(a BSR matrix of 3 x 3 blocks, with its symmetric form) with the scene default Jacobi
+preconditioner is solved by one compiled loop over the symmetric form (blockcg.py) up to
+BANDED_CG_MIN_BUBBLES; every other case by _conjugate_gradients over a set of vectors
+that knows how to form its products and updates: all rows at once (_Vectors, the
+symmetric form's compiled products where there is one), or each thread one band of rows
+with scipy's products (_BandedVectors, for the largest foams).
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..parallel import pool as _pool, threads as _threads
-from .blockcg import jacobi_cg, product
+from .blockcg import SymmetricBlocks, jacobi_cg, product
 
 try:                               # scipy's private kernel (_band_product); a later scipy may move it
     from scipy.sparse._sparsetools import bsr_matvec as _bsr_matvec
@@ -297,24 +298,25 @@ class ConjugateGradients:
         return f"CG did not converge in {self.max_iter} iterations"
 
     def solve(self, A: sp.spmatrix, b: np.ndarray, x0: np.ndarray, diag_blocks: np.ndarray,
-              past: PastSolutions | None = None):
+              past: PastSolutions | None = None, symmetric: SymmetricBlocks | None = None):
         """x and SolveInfo (never raises on non-convergence); the residual is CG's own
         recurrence's. With ``past``, CG starts from x0 moved by the past solutions'
-        changes, and records this one's."""
-        # the implicit system's BSR of 3 x 3 blocks: products compiled (blockcg.py), and
-        # with the scene default preconditioner the whole loop; the largest foams in bands
+        changes, and records this one's. ``symmetric``: A's symmetric form (system.py),
+        where there is one: its products are compiled (blockcg.py), and with the scene
+        default preconditioner the whole loop."""
         blocks = sp.isspmatrix_bsr(A) and A.blocksize == (3, 3)
         threads = _threads()
         banded = blocks and threads > 1 and A.shape[0] >= 3 * BANDED_CG_MIN_BUBBLES
-        if banded:
+        if banded:                              # the largest foams: in bands of rows
             bands, slices = _bands(A, threads)
             op = _banded_operator(bands, slices, A.shape)
             matvec = lambda v: op @ v           # noqa: E731
         else:
-            matvec = (lambda v: product(A, v)) if blocks else (lambda v: A @ v)
+            matvec = (lambda v: product(symmetric, v)) if symmetric is not None else (lambda v: A @ v)
         start, r0 = (x0, None) if past is None else past.start(matvec, b, x0)
-        if blocks and self.preconditioner == "jacobi" and not banded:
-            x, iterations, residual, converged = jacobi_cg(A, b, start, r0, _jacobi_inverse(diag_blocks),
+        if symmetric is not None and self.preconditioner == "jacobi" and not banded:
+            x, iterations, residual, converged = jacobi_cg(symmetric, b, start, r0,
+                                                           _jacobi_inverse(diag_blocks),
                                                            self.rtol, self.max_iter)
         else:
             if banded and self.preconditioner == "jacobi":
@@ -338,7 +340,7 @@ class DirectSolve:
     def failure(self) -> str:
         return "the direct solve failed"
 
-    def solve(self, A, b, x0, diag_blocks, past=None):
+    def solve(self, A, b, x0, diag_blocks, past=None, symmetric=None):
         x = spla.spsolve(A.tocsc(), b)
         bnorm = float(np.linalg.norm(b))
         residual = float(np.linalg.norm(b - A @ x)) / bnorm if bnorm > 0 else 0.0

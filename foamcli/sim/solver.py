@@ -172,7 +172,8 @@ class FoamSolver:
 
     def solve(self, state: State, A, rhs, diag) -> np.ndarray:
         """v⁺ (3n,) from the system; raises SimulationError where the solve fails."""
-        x, info = self.linear.solve(A, rhs, state.v.ravel(), diag, self.past)
+        x, info = self.linear.solve(A, rhs, state.v.ravel(), diag, self.past,
+                                    self.assembler.symmetric_of(A))
         self.last = StepReport(len(self.pairs[0]), info.iterations, info.residual)
         self.cg_iterations += info.iterations
         if not info.converged:
