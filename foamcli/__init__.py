@@ -49,7 +49,20 @@ def _use_numba_cache() -> None:
         _sys.modules["numba"].config.CACHE_DIR = _os.environ["NUMBA_CACHE_DIR"]
 
 
+def _prefer_openmp() -> None:
+    """numba's threading layer: OpenMP first, unless the user named one. numba tries TBB
+    first where libtbb is installed (Blender brings it); its parallel regions cost
+    20-280 us each to start on a 2-core machine, OpenMP's 2 us, and a moving foam's step
+    starts a few hundred (CG alone three an iteration)."""
+    if _os.environ.get("NUMBA_THREADING_LAYER") or _os.environ.get("NUMBA_THREADING_LAYER_PRIORITY"):
+        return
+    _os.environ["NUMBA_THREADING_LAYER_PRIORITY"] = "omp tbb workqueue"
+    if "numba" in _sys.modules:
+        _sys.modules["numba"].config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
+
+
 _use_numba_cache()
+_prefer_openmp()
 
 from .scene.loader import load_scene, load_scene_text  # noqa: E402  (after the cache is set)
 from .sim.model import build_model  # noqa: E402

@@ -63,3 +63,21 @@ def test_compiled_kernels_are_cached_by_every_compiled_module_s_source(tmp_path)
                          check=True, cwd=ROOT).stdout.split()
     assert os.path.basename(out[0]).startswith("numba-")
     assert out[1].startswith(out[0] + os.sep)
+
+
+def test_parallel_kernels_run_on_openmp_unless_the_user_names_a_layer():
+    """foamsim puts numba's OpenMP threading layer first (foamcli._prefer_openmp): TBB,
+    numba's own first choice where libtbb is installed, takes 10-100x longer to start a
+    parallel region here. A user's NUMBA_THREADING_LAYER still wins."""
+    probe = ("import foamcli, numba, numpy as np\n"
+             "from foamcli.sim import blockcg\n"
+             "blockcg.PARALLEL_MIN_BUBBLES = 0\n"
+             "a = blockcg.SymmetricBlocks(np.zeros(0, np.uint32), np.zeros(0, np.uint32), "
+             "np.zeros((0, 6)), np.stack([np.eye(3)] * 4))\n"
+             "assert np.array_equal(a @ np.arange(12.0), np.arange(12.0))\n"
+             "print(numba.threading_layer())")
+    base = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
+    for env, want in ((base, "omp"), (dict(base, NUMBA_THREADING_LAYER="workqueue"), "workqueue")):
+        out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,
+                             text=True, check=True, cwd=ROOT).stdout.split()
+        assert out[-1] == want
