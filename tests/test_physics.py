@@ -328,21 +328,3 @@ def test_cg_start_from_past_solutions():
     assert a_norm(x0 - answer) < 1e-8 * a_norm(base - answer)
     x, info = ConjugateGradients(1e-6, 500, "jacobi").solve(A, b, base, diag, past)
     assert info.converged and info.iterations <= 1
-
-
-def test_banded_cg_takes_the_steps_of_plain_cg(monkeypatch):
-    """From BANDED_CG_MIN_BUBBLES on, CG with the Jacobi preconditioner runs in numpy with
-    its products and vector updates in bands on several threads (linear._BandedVectors):
-    the compiled loop's iterations (or one apart) to the same answer."""
-    from foamcli.sim import linear
-    model = build_model(scene("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]"))
-    A, b, diag = FoamSolver(model).build_system(initial_state(model))
-    x0 = np.zeros_like(b)
-    plain, info = ConjugateGradients(1e-10, 500, "jacobi").solve(A, b, x0, diag)
-    monkeypatch.setattr(linear, "BANDED_CG_MIN_BUBBLES", 1)
-    monkeypatch.setattr(linear, "_threads", lambda: 3)
-    banded, binfo = ConjugateGradients(1e-10, 500, "jacobi").solve(A, b, x0, diag)
-    assert info.converged and binfo.converged and info.iterations > 20
-    assert abs(binfo.iterations - info.iterations) <= 1
-    np.testing.assert_allclose(banded, plain, rtol=0, atol=1e-9 * np.abs(plain).max())
-    assert np.linalg.norm(b - A @ banded) <= 1e-10 * np.linalg.norm(b) * 1.01

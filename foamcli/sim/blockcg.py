@@ -6,7 +6,9 @@ once, as the six numbers of a symmetric 3 x 3, with its two ends, and each bubbl
 diagonal block. That is a third of the BSR matrix's bytes (two full blocks and two column
 indices a spring), and the product is bound by its reads: a 10,000-bubble foam's 0.62 ->
 0.31-0.42 ms settled, 0.69 -> 0.33 ms moving. The BSR matrix stays for everything else
-(the other preconditioners, the direct solve, the largest foams' banded CG).
+(the other preconditioners, the direct solve). At 100,000 bubbles the loop took
+0.46-0.50 s for 67 iterations where scipy's products in bands of rows, one a thread,
+took 1.1-1.26 s.
 
 An iteration is four passes: the springs' products scattered into one buffer per thread
 (each owns a share of the springs), the rows' diagonal blocks plus those buffers with

@@ -4,11 +4,9 @@ thesis did with ViennaCL, or a direct sparse LU solve for comparison.
 The solver is chosen once (linear_solver), as scipy's solve_ivp picks its method: a CG
 solver knows its tolerance, iteration limit and preconditioner. The implicit system
 (a BSR matrix of 3 x 3 blocks, with its symmetric form) with the scene default Jacobi
-preconditioner is solved by one compiled loop over the symmetric form (blockcg.py) up to
-BANDED_CG_MIN_BUBBLES; every other case by _conjugate_gradients over a set of vectors
-that knows how to form its products and updates: all rows at once (_Vectors, the
-symmetric form's compiled products where there is one), or each thread one band of rows
-with scipy's products (_BandedVectors, for the largest foams).
+preconditioner is solved by one compiled loop over the symmetric form (blockcg.py), at
+every size; every other case by _conjugate_gradients over _Vectors (the symmetric form's
+compiled products where there is one, else scipy's).
 """
 from __future__ import annotations
 
@@ -18,18 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..parallel import pool as _pool, threads as _threads
 from .blockcg import SymmetricBlocks, jacobi_cg, product
-
-try:                               # scipy's private kernel (_band_product); a later scipy may move it
-    from scipy.sparse._sparsetools import bsr_matvec as _bsr_matvec
-except ImportError:
-    _bsr_matvec = None
-
-# from this size CG runs in numpy with scipy's products, each thread one band of rows
-# (_BandedVectors): the compiled product gains nothing from a second thread there (at
-# 100,000 bubbles 14-15 ms on one or two, scipy's banded 10.8 ms)
-BANDED_CG_MIN_BUBBLES = 50_000
 
 DIRECT_RESIDUAL = 1e-6            # a direct solve leaving a larger relative residual failed
 
@@ -126,49 +113,6 @@ def _block_jacobi(diag_blocks: np.ndarray):
 PRECONDITIONERS = {"none": None, "jacobi": _jacobi, "block-jacobi": _block_jacobi}
 
 
-# -- products in bands of rows, one per thread ----------------------------------------------
-
-def _banded_operator(bands, slices, shape):
-    pool = _pool(len(bands))
-    out = np.empty(shape[0])
-
-    def matvec(x):
-        return _banded_product(bands, slices, np.ravel(x), pool, out).copy()
-    return spla.LinearOperator(shape, matvec=matvec, dtype=float)
-
-
-def _bands(A: sp.bsr_matrix, parts: int):
-    """A's block rows in ``parts`` bands: (bands, their row slices)."""
-    nb = A.shape[0] // 3
-    cuts = [nb * k // parts for k in range(parts + 1)]
-    bands = [sp.bsr_matrix((A.data[A.indptr[a]:A.indptr[b]], A.indices[A.indptr[a]:A.indptr[b]],
-                            A.indptr[a:b + 1] - A.indptr[a]), shape=(3 * (b - a), A.shape[1]))
-             for a, b in zip(cuts, cuts[1:])]
-    return bands, [slice(3 * a, 3 * b) for a, b in zip(cuts, cuts[1:])]
-
-
-def _banded_product(bands, slices, x, pool, out=None):
-    """out = A x, one band per thread."""
-    out = np.empty(slices[-1].stop) if out is None else out
-    futures = [pool.submit(_band_product, band, x, out[sl]) for band, sl in zip(bands[1:], slices[1:])]
-    _band_product(bands[0], x, out[slices[0]])
-    for f in futures:
-        f.result()
-    return out
-
-
-def _band_product(band: sp.bsr_matrix, x: np.ndarray, into: np.ndarray) -> None:
-    """into = band @ x, written in place: scipy's kernel accumulates into a given array,
-    and a fresh result every product costs its page faults again. Falls back to the
-    public product."""
-    if _bsr_matvec is None:
-        into[:] = band @ x
-        return
-    into[:] = 0.0
-    rows, cols = band.shape
-    _bsr_matvec(rows // 3, cols // 3, 3, 3, band.indptr, band.indices, band.data.ravel(), x, into)
-
-
 # -- conjugate gradients --------------------------------------------------------------------
 
 class _Vectors:
@@ -208,58 +152,6 @@ class _Vectors:
         """p = z + beta p."""
         self.p *= beta
         self.p += self.z
-
-
-class _BandedVectors:
-    """The same vectors with the Jacobi preconditioner ``inv`` (1 / diagonal), each thread
-    owning one band of rows: its part of the product, of every update and of every dot
-    product (numpy's and scipy's loops release the GIL). The same iterates as _Vectors up
-    to the order of the sums; worth it only where the vectors are large."""
-
-    def __init__(self, bands, slices, inv, b, x0, r0):
-        self.bands, self.slices, self.inv = bands, slices, inv
-        self.pool = _pool(len(bands))
-        self.x = np.array(x0, dtype=float).ravel()
-        self.r = (b - _banded_product(bands, slices, self.x, self.pool) if r0 is None
-                  else np.array(r0, dtype=float).ravel())
-        self.z = inv * self.r
-        self.p = self.z.copy()
-        self.q = np.empty_like(self.r)
-        self._scratch = [np.empty(s.stop - s.start) for s in slices]
-
-    def _each(self, fn, *args):
-        futures = [self.pool.submit(fn, k, *args) for k in range(1, len(self.bands))]
-        return [fn(0, *args)] + [f.result() for f in futures]
-
-    def start(self):
-        return _dot_product(self.r, self.z), _dot_product(self.r, self.r)
-
-    def _product(self, k):
-        sl = self.slices[k]
-        _band_product(self.bands[k], self.p, self.q[sl])
-        return _dot_product(self.p[sl], self.q[sl])
-
-    def product(self) -> float:
-        return sum(self._each(self._product))
-
-    def _update(self, k, alpha):
-        sl, tmp = self.slices[k], self._scratch[k]
-        self.x[sl] += np.multiply(self.p[sl], alpha, out=tmp)
-        self.r[sl] -= np.multiply(self.q[sl], alpha, out=tmp)
-        np.multiply(self.inv[sl], self.r[sl], out=self.z[sl])
-        return _dot_product(self.r[sl], self.z[sl]), _dot_product(self.r[sl], self.r[sl])
-
-    def update(self, alpha: float):
-        parts = self._each(self._update, alpha)
-        return sum(s[0] for s in parts), sum(s[1] for s in parts)
-
-    def _direction(self, k, beta):
-        sl = self.slices[k]
-        self.p[sl] *= beta
-        self.p[sl] += self.z[sl]
-
-    def direction(self, beta: float) -> None:
-        self._each(self._direction, beta)
 
 
 def _conjugate_gradients(vectors, bnorm: float, rtol: float, max_iter: int):
@@ -304,26 +196,15 @@ class ConjugateGradients:
         changes, and records this one's. ``symmetric``: A's symmetric form (system.py),
         where there is one: its products are compiled (blockcg.py), and with the scene
         default preconditioner the whole loop."""
-        blocks = sp.isspmatrix_bsr(A) and A.blocksize == (3, 3)
-        threads = _threads()
-        banded = blocks and threads > 1 and A.shape[0] >= 3 * BANDED_CG_MIN_BUBBLES
-        if banded:                              # the largest foams: in bands of rows
-            bands, slices = _bands(A, threads)
-            op = _banded_operator(bands, slices, A.shape)
-            matvec = lambda v: op @ v           # noqa: E731
-        else:
-            matvec = (lambda v: product(symmetric, v)) if symmetric is not None else (lambda v: A @ v)
+        matvec = (lambda v: product(symmetric, v)) if symmetric is not None else (lambda v: A @ v)
         start, r0 = (x0, None) if past is None else past.start(matvec, b, x0)
-        if symmetric is not None and self.preconditioner == "jacobi" and not banded:
+        if symmetric is not None and self.preconditioner == "jacobi":
             x, iterations, residual, converged = jacobi_cg(symmetric, b, start, r0,
                                                            _jacobi_inverse(diag_blocks),
                                                            self.rtol, self.max_iter)
         else:
-            if banded and self.preconditioner == "jacobi":
-                vectors = _BandedVectors(bands, slices, _jacobi_inverse(diag_blocks), b, start, r0)
-            else:
-                precondition = self._precondition and self._precondition(diag_blocks)
-                vectors = _Vectors(matvec, precondition, b, start, r0)
+            precondition = self._precondition and self._precondition(diag_blocks)
+            vectors = _Vectors(matvec, precondition, b, start, r0)
             bnorm = float(np.sqrt(_dot_product(b, b)))
             iterations, residual, converged = _conjugate_gradients(vectors, bnorm, self.rtol,
                                                                    self.max_iter)
