@@ -111,6 +111,25 @@ def test_the_system_is_the_same_bits_however_the_work_is_split(monkeypatch):
         np.testing.assert_array_equal(d1, d)
 
 
+def test_the_default_solver_makes_no_bsr_matrix():
+    """The scene default's CG reads the system's symmetric form alone (system.py): a step
+    makes no BSR matrix, and the form made without one is the one made with it, to the
+    bit, with the same right-hand side and diagonal."""
+    from foamcli.sim import blockcg
+    solver, state = stepped("foam: [{count: 300, radius: [0.04, 0.06], seed: 3}]", steps=2)
+    assert solver.assembler._layout.matrix is None
+    S, b1, d1 = solver.build_system(state, matrix=False)
+    assert isinstance(S, blockcg.SymmetricBlocks) and solver.assembler.symmetric_of(S) is S
+    coef = S.coef.copy()
+    A, b2, d2 = solver.build_system(state)
+    assert solver.assembler.symmetric_of(A) is S
+    np.testing.assert_array_equal(S.coef, coef)
+    np.testing.assert_array_equal(b1, b2)
+    np.testing.assert_array_equal(d1, d2)
+    x = np.random.default_rng(1).normal(size=A.shape[0])
+    np.testing.assert_allclose(S @ x, A @ x, rtol=0, atol=1e-14 * np.abs(A @ x).max())
+
+
 def test_layout_places_each_block_once_in_sorted_rows():
     rng = np.random.default_rng(2)
     n = 40

@@ -8,10 +8,11 @@ Per spring (i, j), i < j, of weight w and rest length L at distance l along n (5
     A_ij = A_ji = -h² K_ij - h c_lap / sqrt(|O_i||O_j|) I          (5.14-5.15)
 
 and per bubble the diagonal block A_ii = (m + h c_i + h² k_frame - h c_lap Σ_j w_ij) I
-- Σ_j A_ij and the spring force Σ_j ±f_ij. The spring pass writes each A_ij into its two
-places in the BSR data and keeps f_ij; the row pass sums each bubble's row of the matrix
-(its springs, by column) into its diagonal block and its force. Rows are independent, so
-both passes run on every core and give the same bits on any number of them.
+- Σ_j A_ij and the spring force Σ_j ±f_ij. The spring pass keeps each A_ij (six numbers:
+it is symmetric) and f_ij, and writes A_ij into its two places in the BSR data where the
+matrix is wanted; the row pass sums each bubble's row (its springs, by column) into its
+diagonal block and its force. Rows are independent, so both passes run on every core and
+give the same bits on any number of them.
 
 forces.Springs computes the same in numpy: the energy, the explicit integrator's
 reference, and the oracle the tests hold this to.
@@ -85,11 +86,12 @@ def _spring(p, a, b, rest):
 @nb.njit(cache=True, parallel=True)
 def spring_pass(p, i, j, weight, rest, k_s, clamped, h, c_lap, lap, blocks, at_ij, at_ji, data,
                 coef, force, parts):
-    """Each spring's force f_ij into force (m, 3) and, with ``blocks``, its block A_ij
-    into data (BSR, (n + 2m, 3, 3)) at at_ij and at_ji and its six numbers (a symmetric
-    block: xx, xy, xz, yy, yz, zz) into coef (m, 6); lap (m,): the normalised Laplacian's
-    weights."""
+    """Each spring's force f_ij into force (m, 3) and, with ``blocks``, its block A_ij's
+    six numbers (a symmetric block: xx, xy, xz, yy, yz, zz) into coef (m, 6) and, where
+    data has rows (the BSR matrix, (n + 2m, 3, 3)), the block into it at at_ij and at_ji;
+    lap (m,): the normalised Laplacian's weights."""
     m = len(i)
+    bsr = len(data) > 0
     parts = max(1, min(m, parts))
     for part in nb.prange(parts):
         for s in range(part * m // parts, (part + 1) * m // parts):
@@ -105,28 +107,35 @@ def spring_pass(p, i, j, weight, rest, k_s, clamped, h, c_lap, lap, blocks, at_i
             scale = -h * h * (kw * (1.0 - transverse))          # -h² b
             iso = h * c_lap * lap[s] + h * h * (kw * transverse)  # h c_lap w + h² a
             u = (ux, uy, uz)
-            for row in (at_ij[s], at_ji[s]):
-                for x in range(3):
-                    for y in range(3):
-                        data[row, x, y] = u[x] * u[y] * scale
-                    data[row, x, x] -= iso
             at = 0
             for x in range(3):
                 for y in range(x, 3):
-                    coef[s, at] = data[at_ij[s], x, y]
+                    coef[s, at] = u[x] * u[y] * scale - (iso if x == y else 0.0)
                     at += 1
+            if bsr:
+                for row in (at_ij[s], at_ji[s]):
+                    _block_of(coef, s, data, row)
+
+
+@nb.njit(cache=True, inline="always")
+def _block_of(coef, s, data, row):
+    """Spring s's symmetric block (coef) as the 3 x 3 data[row]."""
+    data[row, 0, 0], data[row, 0, 1], data[row, 0, 2] = coef[s, 0], coef[s, 1], coef[s, 2]
+    data[row, 1, 0], data[row, 1, 1], data[row, 1, 2] = coef[s, 1], coef[s, 3], coef[s, 4]
+    data[row, 2, 0], data[row, 2, 1], data[row, 2, 2] = coef[s, 2], coef[s, 4], coef[s, 5]
 
 
 @nb.njit(cache=True, parallel=True)
-def row_pass(indptr, indices, spring, force, blocks, data, at_diag, scalar, f_out, diag_out,
+def row_pass(indptr, indices, spring, force, blocks, coef, data, at_diag, scalar, f_out, diag_out,
              parts):
     """Each bubble b's spring force Σ ±f_ij into f_out[b] (+ where b is the spring's i)
-    and, with ``blocks``, its diagonal block scalar[b] I - Σ_j A_bj into data[at_diag[b]]
-    and diag_out[b]."""
+    and, with ``blocks``, its diagonal block scalar[b] I - Σ_j A_bj (from coef) into
+    diag_out[b] and, where data has rows (the BSR matrix), into data[at_diag[b]]."""
     n = len(indptr) - 1
+    bsr = len(data) > 0
     parts = max(1, min(n, parts))
     for part in nb.prange(parts):
-        acc = np.empty((3, 3))
+        acc = np.empty(6)
         for b in range(part * n // parts, (part + 1) * n // parts):
             fx, fy, fz = 0.0, 0.0, 0.0
             acc[:] = 0.0
@@ -139,16 +148,18 @@ def row_pass(indptr, indices, spring, force, blocks, data, at_diag, scalar, f_ou
                 fy += sign * force[s, 1]
                 fz += sign * force[s, 2]
                 if blocks:
-                    for x in range(3):
-                        for y in range(3):
-                            acc[x, y] -= data[k, x, y]
+                    for e in range(6):
+                        acc[e] -= coef[s, e]
             f_out[b, 0], f_out[b, 1], f_out[b, 2] = fx, fy, fz
             if blocks:
-                for x in range(3):
-                    acc[x, x] += scalar[b]
-                    for y in range(3):
-                        data[at_diag[b], x, y] = acc[x, y]
-                        diag_out[b, x, y] = acc[x, y]
+                acc[0] += scalar[b]
+                acc[3] += scalar[b]
+                acc[5] += scalar[b]
+                diag_out[b, 0, 0], diag_out[b, 0, 1], diag_out[b, 0, 2] = acc[0], acc[1], acc[2]
+                diag_out[b, 1, 0], diag_out[b, 1, 1], diag_out[b, 1, 2] = acc[1], acc[3], acc[4]
+                diag_out[b, 2, 0], diag_out[b, 2, 1], diag_out[b, 2, 2] = acc[2], acc[4], acc[5]
+                if bsr:
+                    data[at_diag[b]] = diag_out[b]
 
 
 def parts() -> int:

@@ -15,7 +15,8 @@ class BackwardEuler:
     divergence_hint = "jacobian: clamped"
 
     def velocities(self, solver, state, alive):
-        A, rhs, diag = solver.build_system(state, alive)
+        # the BSR matrix only for a solver that reads it (the scene default's CG does not)
+        A, rhs, diag = solver.build_system(state, alive, matrix=solver.linear.needs_matrix)
         return solver.solve(state, A, rhs, diag).reshape(-1, 3)
 
 

@@ -186,6 +186,12 @@ class ConjugateGradients:
         self.rtol, self.max_iter, self.preconditioner = rtol, max_iter, preconditioner
         self._precondition = PRECONDITIONERS[preconditioner]
 
+    @property
+    def needs_matrix(self) -> bool:
+        """Whether solve reads the BSR matrix: the compiled Jacobi loop reads the symmetric
+        form alone."""
+        return self.preconditioner != "jacobi"
+
     def failure(self) -> str:
         return f"CG did not converge in {self.max_iter} iterations"
 
@@ -194,8 +200,10 @@ class ConjugateGradients:
         """x and SolveInfo (never raises on non-convergence); the residual is CG's own
         recurrence's. With ``past``, CG starts from x0 moved by the past solutions'
         changes, and records this one's. ``symmetric``: A's symmetric form (system.py),
-        where there is one: its products are compiled (blockcg.py), and with the scene
-        default preconditioner the whole loop."""
+        where there is one (A may be that form itself): its products are compiled
+        (blockcg.py), and with the scene default preconditioner the whole loop."""
+        if isinstance(A, SymmetricBlocks):
+            symmetric = A
         matvec = (lambda v: product(symmetric, v)) if symmetric is not None else (lambda v: A @ v)
         start, r0 = (x0, None) if past is None else past.start(matvec, b, x0)
         if symmetric is not None and self.preconditioner == "jacobi":
@@ -217,6 +225,7 @@ class ConjugateGradients:
 
 class DirectSolve:
     """A sparse LU solve (scipy's spsolve); its residual is computed, and judged."""
+    needs_matrix = True
 
     def failure(self) -> str:
         return "the direct solve failed"

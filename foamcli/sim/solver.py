@@ -144,9 +144,10 @@ class FoamSolver:
         prm = self.model.params
         return damping_forces(state.v, i, j, self._pair_terms(i, j).deg, prm.c_vis, prm.c_lap, alive)
 
-    def build_system(self, state: State, alive: np.ndarray | None = None):
-        """The implicit system at ``state``: A (BSR, 3n x 3n), rhs (3n,), diagonal blocks
-        (n, 3, 3); the right-hand side as the integrator wants it."""
+    def build_system(self, state: State, alive: np.ndarray | None = None, matrix: bool = True):
+        """The implicit system at ``state``: A (BSR, 3n x 3n; with ``matrix=False`` only its
+        symmetric form, blockcg.SymmetricBlocks), rhs (3n,), diagonal blocks (n, 3, 3); the
+        right-hand side as the integrator wants it."""
         m, prm = self.model, self.model.params
         h, n = prm.dt, m.n
         alive = m.alive_at(state.t) if alive is None else alive
@@ -162,7 +163,7 @@ class FoamSolver:
         # in one compiled pass (assembly.py)
         own = m.masses + h * damp + h * h * k_frame - h * prm.c_lap * terms.lap_sum
         A, diag, f = self.assembler.system(state.p, i, j, w, self._rest(i, j, radii), prm.stiffness,
-                                           self.clamped, h, prm.c_lap, terms.lap, own)
+                                           self.clamped, h, prm.c_lap, terms.lap, own, matrix)
         f = self._external(state, alive, radii, f)
         self.matrix_builds += 1
         rhs = m.masses[:, None] * state.v + h * f
