@@ -65,19 +65,41 @@ def test_compiled_kernels_are_cached_by_every_compiled_module_s_source(tmp_path)
     assert out[1].startswith(out[0] + os.sep)
 
 
-def test_parallel_kernels_run_on_openmp_unless_the_user_names_a_layer():
+def test_parallel_kernels_run_on_openmp_unless_the_user_names_a_layer(tmp_path):
     """foamsim puts numba's OpenMP threading layer first (foamcli._prefer_openmp): TBB,
     numba's own first choice where libtbb is installed, takes 10-100x longer to start a
-    parallel region here. A user's NUMBA_THREADING_LAYER still wins."""
+    parallel region here. A user's NUMBA_THREADING_LAYER still wins. And the parallel
+    variant of CG runs in parallel though its serial twin, of the same source, was
+    compiled into an empty cache first (numba's cache does not key by ``parallel``:
+    sharing an entry, both ran the first one's code)."""
     probe = ("import foamcli, numba, numpy as np\n"
              "from foamcli.sim import blockcg\n"
-             "blockcg.PARALLEL_MIN_BUBBLES = 0\n"
              "a = blockcg.SymmetricBlocks(np.zeros(0, np.uint32), np.zeros(0, np.uint32), "
              "np.zeros((0, 6)), np.stack([np.eye(3)] * 4))\n"
-             "assert np.array_equal(a @ np.arange(12.0), np.arange(12.0))\n"
+             "b = np.arange(1.0, 13.0)\n"
+             "for threshold in (10 ** 9, 0):                # serial first, then parallel\n"
+             "    blockcg.PARALLEL_MIN_BUBBLES = threshold\n"
+             "    x = blockcg.jacobi_cg(a, b, np.zeros(12), None, np.ones(12), 1e-12, 10)[0]\n"
+             "    assert np.allclose(x, b)\n"
              "print(numba.threading_layer())")
     base = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING")}
-    for env, want in ((base, "omp"), (dict(base, NUMBA_THREADING_LAYER="workqueue"), "workqueue")):
+    for k, (env, want) in enumerate(((base, "omp"),
+                                     (dict(base, NUMBA_THREADING_LAYER="workqueue"), "workqueue"))):
+        env = dict(env, NUMBA_CACHE_DIR=str(tmp_path / f"cache{k}"))
         out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,
-                             text=True, check=True, cwd=ROOT).stdout.split()
-        assert out[-1] == want
+                             text=True, cwd=ROOT)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.split()[-1] == want
+
+
+def test_doctor_says_how_the_kernels_run():
+    """`foamsim doctor` names numba's version, the threading layer its kernels run on
+    (OpenMP here: foamcli._prefer_openmp) and their cache folder."""
+    import foamcli
+    res = subprocess.run([sys.executable, "-m", "foamcli", "doctor"], capture_output=True,
+                         text=True, cwd=ROOT, timeout=300)
+    lines = res.stdout.splitlines()
+    assert any(ln.strip().startswith("ok numba") for ln in lines), res.stdout
+    kernels = [ln for ln in lines if "kernels on" in ln]
+    assert len(kernels) == 1 and "(OpenMP)" in kernels[0], res.stdout
+    assert os.path.basename(foamcli.numba_cache_dir()) in kernels[0]

@@ -159,7 +159,9 @@ def row_pass(indptr, indices, spring, force, blocks, coef, data, at_diag, scalar
                 diag_out[b, 1, 0], diag_out[b, 1, 1], diag_out[b, 1, 2] = acc[1], acc[3], acc[4]
                 diag_out[b, 2, 0], diag_out[b, 2, 1], diag_out[b, 2, 2] = acc[2], acc[4], acc[5]
                 if bsr:
-                    data[at_diag[b]] = diag_out[b]
+                    for x in range(3):                  # element by element: an array
+                        for y in range(3):              # assignment compiles for seconds
+                            data[at_diag[b], x, y] = diag_out[b, x, y]
 
 
 def parts() -> int:

@@ -159,12 +159,28 @@ def _cg(i, j, coef, diag, inv, b, x, r, rtol, max_iter, scratch, parts):
     return it, (rnorm / bnorm if bnorm > 0.0 else 0.0), False
 
 
-# inlined into _cg (numba's IR, before its parallel pass: a prange there as in _cg's own)
-_product_inline = nb.njit(cache=True, inline="always")(_product)
-_product_serial = nb.njit(cache=True)(_product)
-_product_parallel = nb.njit(cache=True, parallel=True)(_product)
-_cg_serial = nb.njit(cache=True)(_cg)
-_cg_parallel = nb.njit(cache=True, parallel=True)(_cg)
+# Each source is compiled twice, serial and parallel, each variant a function of its own:
+# numba's cache names an entry by the function's name and line and keys it by its code and
+# types, not by ``parallel``, so two variants of one function would share one entry (the
+# first compiled, run by both). The bodies are inlined (numba's IR, before its parallel
+# pass: a prange there is the variant's own).
+_product_inline = nb.njit(inline="always")(_product)
+_cg_inline = nb.njit(inline="always")(_cg)
+
+
+@nb.njit(cache=True)
+def _product_serial(i, j, coef, diag, x, out, scratch, parts):
+    return _product_inline(i, j, coef, diag, x, out, scratch, parts)
+
+
+@nb.njit(cache=True)
+def _cg_serial(i, j, coef, diag, inv, b, x, r, rtol, max_iter, scratch, parts):
+    return _cg_inline(i, j, coef, diag, inv, b, x, r, rtol, max_iter, scratch, parts)
+
+
+@nb.njit(cache=True, parallel=True)
+def _cg_parallel(i, j, coef, diag, inv, b, x, r, rtol, max_iter, scratch, parts):
+    return _cg_inline(i, j, coef, diag, inv, b, x, r, rtol, max_iter, scratch, parts)
 
 
 def _shares(rows: int) -> tuple[bool, int, int]:
@@ -177,11 +193,11 @@ def _shares(rows: int) -> tuple[bool, int, int]:
 
 
 def product(A: SymmetricBlocks, x: np.ndarray) -> np.ndarray:
-    """A x, compiled."""
-    parallel, parts, scatters = _shares(len(A.diag))
+    """A x, compiled; on one thread (CG's starts take two or three of these a step, its
+    loop the rest: a parallel variant cost ~2 s more of the first run's compiling for
+    ~1 ms a step at 100,000 bubbles)."""
     out = np.empty(A.shape[0])
-    (_product_parallel if parallel else _product_serial)(
-        A.i, A.j, A.coef, A.diag, np.ascontiguousarray(x, float), out, A.scratch(scatters), parts)
+    _product_serial(A.i, A.j, A.coef, A.diag, np.ascontiguousarray(x, float), out, A.scratch(1), 1)
     return out
 
 
