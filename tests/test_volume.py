@@ -169,13 +169,18 @@ def test_the_cells_carried_to_the_next_positions_are_numpy_s():
     n = len(r)
     rng = np.random.default_rng(1)
     p_next = p + rng.normal(scale=1e-3, size=p.shape)
-    area, share = rng.uniform(0.0, 1e-3, len(i)), rng.uniform(0.0, 1.0, len(i))
-    grow = area * (np.sqrt(np.sum((p_next[j] - p_next[i]) ** 2, axis=1))
-                   - np.sqrt(np.sum((p[j] - p[i]) ** 2, axis=1)))
-    want = np.bincount(i, grow * (1.0 - share), n) + np.bincount(j, grow * share, n)
-    got = moved_volume(n, p, p_next, i, j, area, share)
+    m = len(i)
+    area, d = rng.uniform(0.0, 1e-3, m), rng.uniform(0.05, 0.1, m)
+    h_i = d * rng.uniform(-0.2, 1.2, m)                   # walls beyond a centre clip to 0, 1
+    on = np.flatnonzero(rng.uniform(size=m) < 0.7)        # the pairs with a face
+    a, b = i[on], j[on]
+    share = np.clip(h_i[on] / np.maximum(d[on], 1e-300), 0.0, 1.0)
+    grow = area[on] * (np.sqrt(np.sum((p_next[b] - p_next[a]) ** 2, axis=1))
+                       - np.sqrt(np.sum((p[b] - p[a]) ** 2, axis=1)))
+    want = np.bincount(a, grow * (1.0 - share), n) + np.bincount(b, grow * share, n)
+    got = moved_volume(n, p, p_next, a, b, on, area, h_i, d)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-15 * np.abs(want).max())
-    assert np.count_nonzero(want) > n // 2
+    assert np.count_nonzero(want) > n // 2 and 0.0 < np.mean(share) < 1.0
 
 
 def test_the_pressure_system_s_faces_are_numpy_s():

@@ -33,10 +33,9 @@ class _AtReference:
     revision: int                # the finder's _revision they were made at
     alive: np.ndarray
     cells: Cells
-    i: np.ndarray                # the pairs with a face ...
+    on: np.ndarray               # the pairs with a face (indices) ...
+    i: np.ndarray                # ... and their ends
     j: np.ndarray
-    area: np.ndarray             # ... their areas
-    share: np.ndarray            # ... and c/d, the wall's place between the centres
 
 
 class ContactFinder:
@@ -235,18 +234,19 @@ class ContactFinder:
             i, j = self._vis_source               # the pairs of the keys _vis_pairs
             g = self._geometry
             faced = np.flatnonzero(g.area > 0.0)
-            share = np.clip(g.h_i[faced] / np.maximum(g.d[faced], 1e-300), 0.0, 1.0)
+            ends = i.take(faced), j.take(faced)
             last = cached.cells.pressure if cached is not None else None
             indptr = self._graph_of(self._vis_pairs, i, j)[1]
             made = cells(self._vis_r, alive, i, j, g, overlapping=np.diff(indptr) > 0,
-                         pressure_start=last, on=faced)
-            cached = self._at_ref = _AtReference(self._revision, alive.copy(), made, i[faced],
-                                                 j[faced], g.area[faced], share)
+                         pressure_start=last, on=faced, ends=ends)
+            cached = self._at_ref = _AtReference(self._revision, alive.copy(), made, faced, *ends)
         at_ref = dataclasses.replace(cached.cells)
         at_ref.volume = at_ref.volume + (at_ref.jacobian @ (radii ** 2 - self._vis_r ** 2)) * alive
         if p_next is not None:
-            at_ref.volume = at_ref.volume + moved_volume(n, p, p_next, cached.i, cached.j,
-                                                         cached.area, cached.share) * alive
+            # the geometry is the one they were made from (the same revision)
+            g = self._geometry
+            at_ref.volume = at_ref.volume + moved_volume(n, p, p_next, cached.i, cached.j, cached.on,
+                                                         g.area, g.h_i, g.d) * alive
         return at_ref
 
     def wall_caps(self, radii: np.ndarray, alive: np.ndarray, i, j) -> np.ndarray:

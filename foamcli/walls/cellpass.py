@@ -133,21 +133,24 @@ def symmetric_csr(n, a, b, value, diag):
 
 
 @nb.njit(cache=True)
-def moved_volume(n, p, p_next, i, j, area, share):
+def moved_volume(n, p, p_next, i, j, on, area, h_i, d):
     """What each of n cells gains as its faces' walls move with their pairs' distances
-    from positions p to p_next (n, 3), to first order: a face (i, j) of this area whose
-    wall sits at ``share`` = c/d of the way from i moves by (1 - c/d) Δd from i and by
-    c/d Δd from j (sim/contacts.ContactFinder.cells). Sums in numpy's order (bincount
-    over the faces in turn, the i ends' plus the j ends')."""
+    from positions p to p_next (n, 3), to first order, for the faces ``on`` (indices of
+    the pairs with area; i, j: their ends): a face of this area whose wall sits at
+    c/d = h_i / d of the way from i moves by (1 - c/d) Δd from i and by c/d Δd from j
+    (sim/contacts.ContactFinder.cells). Sums in numpy's order (bincount over the faces
+    in turn, the i ends' plus the j ends')."""
     gain_i = np.zeros(n)
     gain_j = np.zeros(n)
-    for t in range(len(i)):
+    for t in range(len(on)):
+        q = on[t]
         a, b = i[t], j[t]
+        share = min(max(h_i[q] / max(d[q], 1e-300), 0.0), 1.0)
         dx, dy, dz = p_next[b, 0] - p_next[a, 0], p_next[b, 1] - p_next[a, 1], p_next[b, 2] - p_next[a, 2]
         ex, ey, ez = p[b, 0] - p[a, 0], p[b, 1] - p[a, 1], p[b, 2] - p[a, 2]
-        grow = area[t] * (math.sqrt(dx * dx + dy * dy + dz * dz) - math.sqrt(ex * ex + ey * ey + ez * ez))
-        gain_i[a] += grow * (1.0 - share[t])
-        gain_j[b] += grow * share[t]
+        grow = area[q] * (math.sqrt(dx * dx + dy * dy + dz * dz) - math.sqrt(ex * ex + ey * ey + ez * ez))
+        gain_i[a] += grow * (1.0 - share)
+        gain_j[b] += grow * share
     return gain_i + gain_j
 
 

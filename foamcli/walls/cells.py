@@ -200,13 +200,14 @@ class Cells:
 
 def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
           faces: FaceGeometry, overlapping: np.ndarray | None = None, curved: bool = True,
-          pressure_start: np.ndarray | None = None, on: np.ndarray | None = None) -> Cells:
+          pressure_start: np.ndarray | None = None, on: np.ndarray | None = None,
+          ends: tuple | None = None) -> Cells:
     """The cells of bubbles with sphere radii ``radii`` (n,), from the FaceGeometry of
     every wall of theirs (pairs i, j). ``overlapping`` (n,) bool: bubbles that overlap
     some other (default: those with a pair); one with no face among them has its whole
     cell cut away. ``curved=False``: every wall flat. ``pressure_start``: where the
     enclosed cells' pressures start from (pressures). ``on``: the pairs with a face
-    (indices, sorted), where the caller has them."""
+    (indices, sorted), and ``ends``: their (i, j), where the caller has them."""
     n = len(radii)
     R = np.asarray(radii, float)
     if overlapping is None:
@@ -216,7 +217,7 @@ def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
     if on is None:
         on = np.flatnonzero(faces.area > 0.0)    # indices: cheaper to gather than a mask
     f = faces
-    i_on, j_on = i.take(on), j.take(on)
+    i_on, j_on = (i.take(on), j.take(on)) if ends is None else ends
     has_face, outside, omega, cones, total, edges = face_sums(
         n, i_on, j_on, on, f.area, f.h_i, f.h_j, f.omega_i, f.omega_j, f.edge_i, f.edge_j)
     # the centre is inside the cell when it is on its own side of every face
