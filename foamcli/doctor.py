@@ -5,8 +5,8 @@ import platform
 import sys
 from importlib import metadata
 
-PACKAGES = ("numpy", "scipy", "moderngl", "glcontext", "pillow", "imageio", "imageio-ffmpeg",
-            "click", "pyyaml")
+PACKAGES = ("numpy", "scipy", "numba", "moderngl", "glcontext", "pillow", "imageio",
+            "imageio-ffmpeg", "click", "pyyaml")
 
 
 def versions() -> dict:
@@ -20,6 +20,21 @@ def _version(name: str) -> str:
         return metadata.version(name)
     except metadata.PackageNotFoundError:
         return "missing"
+
+
+def kernels_report() -> dict:
+    """How the compiled kernels run here: numba's threading layer (after one parallel
+    loop: numba loads it on the first), its threads and the kernels' cache folder."""
+    import numba
+    import numpy as np
+
+    @numba.njit(parallel=True)
+    def probe(x):
+        for k in numba.prange(len(x)):
+            x[k] += 1.0
+    probe(np.zeros(4))
+    return {"layer": numba.threading_layer(), "threads": numba.get_num_threads(),
+            "cache": numba.config.CACHE_DIR}
 
 
 def gl_report() -> dict:
@@ -95,6 +110,14 @@ def run_doctor(echo, workers: int | None = None, scheduler: str | None = None) -
         flag = "ok " if ver != "missing" else "!! "
         ok &= ver != "missing"
         echo(f"  {flag}{name:<15} {ver}")
+    if versions()["numba"] != "missing":
+        k = kernels_report()
+        names = {"omp": "OpenMP", "tbb": "TBB", "workqueue": "numba's own workqueue"}
+        echo(f"     kernels on {k['threads']} threads ({names.get(k['layer'], k['layer'])}), "
+             f"cached in {k['cache']}")
+        if k["layer"] != "omp":
+            echo("     note: OpenMP starts a parallel loop far sooner (2 us against 20-280 us "
+                 "on a 2-core machine): install libgomp (Debian: libgomp1) for faster steps")
     gl = gl_report()
     if "error" in gl:
         ok = False
