@@ -98,3 +98,22 @@ def test_pieces_count_the_components_of_overlapping_spheres():
     p = np.array([[0, 0, 0], [0.09, 0, 0], [0.18, 0, 0], [1, 0, 0], [5, 5, 5]], float)
     assert pieces(p, radii) == 3
     assert pieces(p * 1.2, radii) == 5          # 0.108 apart: no longer overlapping
+
+
+def test_the_bench_warms_every_kernel_before_it_times_a_row():
+    """bench.timing.warm_kernels, run before the rows: in a fresh interpreter it leaves the
+    large foams' parallel CG compiled or loaded (else the first large row's moving phase
+    paid its compiling, and its peak memory LLVM's)."""
+    import os
+    import subprocess
+    import sys
+    probe = ("from foamcli.sim import blockcg\n"
+             "assert not blockcg._cg_parallel.signatures\n"
+             "from foamcli.bench.timing import warm_kernels\n"
+             "warm_kernels()\n"
+             "assert blockcg._cg_parallel.signatures and blockcg._cg_serial.signatures\n"
+             "import numba; print(numba.threading_layer())")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[-1] == "omp"

@@ -281,9 +281,27 @@ def compile_seconds() -> dict:
     return out
 
 
+def warm_kernels() -> None:
+    """Every kernel compiled, or loaded from numba's cache, in this process before a row is
+    timed: the compile probe's two steps, one on the large foams' parallel CG. Without it
+    the first large row compiled the parallel CG inside its moving phase (~4 s, 20 ms of
+    each of its 200 steps' mean) and counted LLVM's memory in its peak."""
+    from ..sim import blockcg
+    model = bench_model(30)
+    solver = FoamSolver(model)
+    state = solver.step(initial_state(model))
+    saved = blockcg.PARALLEL_MIN_BUBBLES
+    blockcg.PARALLEL_MIN_BUBBLES = 0
+    try:
+        solver.step(state)
+    finally:
+        blockcg.PARALLEL_MIN_BUBBLES = saved
+
+
 def run_timing(quick: bool, ctx=None, echo=None, sizes=None) -> dict:
     """{rows, compile, criteria}: a row per size (default: QUICK_SIZES or FULL_SIZES)."""
     sizes = sizes or (QUICK_SIZES if quick else FULL_SIZES)
+    warm_kernels()
     rows = []
     for n in sizes:
         if echo:
