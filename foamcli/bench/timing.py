@@ -284,8 +284,8 @@ def compile_seconds() -> dict:
 def warm_kernels() -> None:
     """Every kernel compiled, or loaded from numba's cache, in this process before a row is
     timed: the compile probe's two steps, one on the large foams' parallel CG. Without it
-    the first large row compiled the parallel CG inside its moving phase (~4 s, 20 ms of
-    each of its 200 steps' mean) and counted LLVM's memory in its peak."""
+    the first large row compiled the parallel CG inside its moving phase (~4 s of its 200
+    steps) and counted LLVM's memory in its peak (~2.6 kB a bubble at 10,000)."""
     from ..sim import blockcg
     model = bench_model(30)
     solver = FoamSolver(model)
