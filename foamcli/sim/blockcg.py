@@ -4,21 +4,23 @@ the matrix of 3 x 3 blocks that system.py builds, with the scene default precond
 The loop reads the matrix in its symmetric form (SymmetricBlocks): each spring's block
 once, as the six numbers of a symmetric 3 x 3, with its two ends, and each bubble's
 diagonal block. That is a third of the BSR matrix's bytes (two full blocks and two column
-indices a spring), and the product is bound by its reads: a 10,000-bubble foam's 0.62 ->
-0.31-0.42 ms settled, 0.69 -> 0.33 ms moving. The BSR matrix stays for everything else
-(the other preconditioners, the direct solve). At 100,000 bubbles the loop took
-0.46-0.50 s for 67 iterations where scipy's products in bands of rows, one a thread,
-took 1.1-1.26 s.
+indices a spring), and the product is bound by its reads (one thread, off the diagonal,
+a moving 10,000-bubble foam's system: 0.29-0.33 ms against the BSR product's 0.55-0.64
+with its diagonal). The BSR matrix stays for everything else (the other preconditioners,
+the direct solve). At 100,000 bubbles the loop took 0.46-0.50 s for 67 iterations where
+scipy's products in bands of rows, one a thread, took 1.1-1.26 s.
 
 An iteration is four passes: the springs' products scattered into one buffer per thread
 (each owns a share of the springs), the rows' diagonal blocks plus those buffers with
 p·q, the updates of x and r with r·M⁻¹r and r·r, and the new direction p = M⁻¹r + beta p.
 The sums go share by share in order: the same bits for the same number of threads
 (parallel.threads), whatever their timing. A moving 10,000-bubble foam's iteration took
-0.82-0.96 ms in numpy, 0.54-0.81 ms on the BSR matrix compiled.
+0.82-0.96 ms in numpy, 0.55-0.76 ms on the BSR matrix compiled, and takes 0.46 ms here on
+one thread, 0.26-0.27 ms on two (numba's OpenMP layer: foamcli._prefer_openmp).
 
-Compiled twice from one source: serial for small systems (a parallel region costs more
-than their rows), parallel for large ones.
+Compiled twice from one source, each variant a function of its own (see below): serial
+for small systems (below ~3,000 bubbles a second thread gains nothing here), parallel for
+large ones.
 """
 from __future__ import annotations
 
