@@ -53,7 +53,7 @@ def _prefer_openmp() -> None:
     """numba's threading layer: OpenMP first, unless the user named one. numba tries TBB
     first where libtbb is installed (Blender brings it); its parallel regions cost
     20-280 us each to start on a 2-core machine, OpenMP's 2 us, and a moving foam's step
-    starts a few hundred (CG alone three an iteration)."""
+    starts a few hundred (CG alone four an iteration)."""
     if _os.environ.get("NUMBA_THREADING_LAYER") or _os.environ.get("NUMBA_THREADING_LAYER_PRIORITY"):
         return
     _os.environ["NUMBA_THREADING_LAYER_PRIORITY"] = "omp tbb workqueue"

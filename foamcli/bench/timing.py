@@ -253,15 +253,8 @@ def time_row(n: int, quick: bool, ctx=None, echo=None) -> dict:
 COMPILE_PROBE = """
 import time
 t = time.perf_counter()
-from foamcli.bench.timing import bench_model
-from foamcli.sim.model import initial_state
-from foamcli.sim.solver import FoamSolver
-from foamcli.sim import blockcg
-model = bench_model(30)
-solver = FoamSolver(model)
-state = solver.step(initial_state(model))
-blockcg.PARALLEL_MIN_BUBBLES = 0     # a step on the large foams' parallel CG too: every kernel
-solver.step(state)
+from foamcli.bench.timing import warm_kernels
+warm_kernels()
 print(time.perf_counter() - t)
 """
 
@@ -283,9 +276,9 @@ def compile_seconds() -> dict:
 
 def warm_kernels() -> None:
     """Every kernel compiled, or loaded from numba's cache, in this process before a row is
-    timed: the compile probe's two steps, one on the large foams' parallel CG. Without it
-    the first large row compiled the parallel CG inside its moving phase (~4 s of its 200
-    steps) and counted LLVM's memory in its peak (~2.6 kB a bubble at 10,000)."""
+    timed: two steps, one on the large foams' parallel CG (what the compile probe times).
+    Without it the first large row compiled the parallel CG inside its moving phase (~4 s
+    of its 200 steps) and counted LLVM's memory in its peak (~2.6 kB a bubble at 10,000)."""
     from ..sim import blockcg
     model = bench_model(30)
     solver = FoamSolver(model)
