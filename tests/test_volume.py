@@ -226,6 +226,45 @@ def test_enclosed_pressures_by_cg_from_any_start_are_the_direct_solve_s(monkeypa
         assert np.array_equal(got[~enclosed], direct[~enclosed])
 
 
+def test_the_cells_compiled_cg_solves_a_shifted_subsystem_as_scipy_does():
+    """walls/cellcg.jacobi_cg on a graph Laplacian plus free areas (the volume Jacobian's
+    form), shifted and restricted to some rows, against a direct solve of that
+    subsystem; a zero right-hand side gives 0, an indefinite system and too few
+    iterations say they did not converge."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+    from foamcli.walls.cellcg import csr_diagonal, jacobi_cg
+    from foamcli.walls.cellpass import symmetric_csr
+    rng = np.random.default_rng(5)
+    n, m = 300, 1200
+    a, b = rng.integers(0, n, m), rng.integers(0, n, m)
+    a, b = np.minimum(a, b)[a != b], np.maximum(a, b)[a != b]
+    key = np.unique(a * n + b)
+    a, b = key // n, key % n
+    w = rng.uniform(0.1, 1.0, len(a))
+    diag = np.bincount(a, w, n) + np.bincount(b, w, n) + rng.uniform(0.0, 0.05, n)
+    indptr, indices, data = symmetric_csr(n, a, b, -w, diag)
+    A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
+    assert np.array_equal(csr_diagonal(indptr, indices, data), A.diagonal())
+    shift = rng.uniform(0.0, 0.1, n)
+    active = rng.uniform(size=n) < 0.8
+    rhs = rng.normal(size=n)
+    x, iterations, converged = jacobi_cg(indptr, indices, data, shift, active, rhs,
+                                         rng.normal(size=n), 1e-12, 10 * n)
+    on = np.flatnonzero(active)
+    sub = (A + sp.diags(shift)).tocsr()[on][:, on]
+    want = spla.spsolve(sub.tocsc(), rhs[on])
+    assert converged and 5 < iterations < 10 * n
+    np.testing.assert_allclose(x[on], want, rtol=1e-8, atol=1e-10 * np.abs(want).max())
+    assert np.all(x[~active] == 0.0)
+    zero, its, ok = jacobi_cg(indptr, indices, data, shift, active, np.zeros(n), rhs, 1e-9, 100)
+    assert ok and its == 0 and not zero.any()
+    _, _, ok = jacobi_cg(indptr, indices, data, shift, active, rhs, np.zeros(n), 1e-12, 3)
+    assert not ok
+    _, _, ok = jacobi_cg(indptr, indices, -data, shift * 0, active, rhs, np.zeros(n), 1e-12, 10 * n)
+    assert not ok                              # negative definite: no curvature to follow
+
+
 @pytest.mark.parametrize("curved", [False, True], ids=["flat", "curved"])
 @pytest.mark.parametrize("seed", range(2))
 def test_cell_volumes_match_monte_carlo(seed, curved):

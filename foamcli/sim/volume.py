@@ -24,10 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
-
 from ..errors import SimulationError
+from ..walls.cellcg import csr_diagonal, jacobi_cg
 
 VOLUME_RTOL = 1e-4          # a cell within this share of its air needs no Newton step
 START_RTOL = 1e-4           # ... and at the start, until every cell is this close
@@ -70,31 +68,29 @@ class VolumeSolver:
         R = radii
         w = R * R
         on = alive.copy()
+        jac = cells.jacobian
         # a bubble with no cell at all (every wall of it cut away) has no derivative:
         # it grows until it has a face
-        diag = cells.jacobian.diagonal()
+        diag = csr_diagonal(jac.indptr, jac.indices, jac.data)
         empty = on & (diag <= 1e-12 * self.r ** 2)
         on &= ~empty
         dw = np.zeros(len(R))
         if on.any():
-            idx = np.flatnonzero(on)
             # the cells inside a foam depend on the differences of w alone: a shift of all
             # of them moves only the outer bubbles' free surfaces, so Newton's step there is
             # huge and wrong (the bubbles would have to move first). Each cell is made as
             # stiff as if DAMPING of its sphere were free (Levenberg-Marquardt): the
             # differences are solved, the level follows as the foam moves
-            sub = cells.jacobian if len(idx) == len(R) else cells.jacobian[idx][:, idx]
-            A = sub + sp.diags(DAMPING * 2.0 * np.pi * R[idx])
-            b = (self.v0 - cells.volume)[idx]
-            inv = 1.0 / np.maximum(A.diagonal(), 1e-300)
+            shift = DAMPING * 2.0 * np.pi * R
+            b = np.where(on, self.v0 - cells.volume, 0.0)
             with np.errstate(all="ignore"):
-                x, info = spla.cg(A, b, rtol=CG_RTOL, atol=0.0, maxiter=10 * len(idx) + 100,
-                                  M=spla.LinearOperator(A.shape, matvec=lambda v: inv * v,
-                                                        dtype=float))
-            if info != 0 or not np.all(np.isfinite(x)):
-                x = inv * b              # CG broke down (a near-singular cell): a Jacobi step
+                x, _, converged = jacobi_cg(jac.indptr, jac.indices, jac.data, shift, on, b, dw,
+                                            CG_RTOL, 10 * int(np.count_nonzero(on)) + 100)
+            if not converged or not np.all(np.isfinite(x)):
+                # CG broke down (a near-singular cell): a Jacobi step
+                x = np.where(on, b / np.maximum(diag + shift, 1e-300), 0.0)
                 self.fallbacks += 1
-            dw[idx] = x
+            dw = x
         # each radius within MAX_CHANGE of its last value: a bubble far off (one nearly cut
         # away) must not hold the others back
         target = np.sqrt(np.maximum(w + relax * dw, 0.0))

@@ -105,18 +105,19 @@ def symmetric_csr(n, a, b, value, diag):
     """CSR (indptr, indices, data) of the symmetric n x n matrix with value[t] at (a[t],
     b[t]) and (b[t], a[t]) (a < b) and ``diag`` on the diagonal; where the pairs come
     sorted by (a, b), every row's columns come sorted (its lower part, the diagonal, its
-    upper part)."""
-    lower = np.zeros(n, np.int64)
-    upper = np.zeros(n, np.int64)
+    upper part). int32 indices: scipy's CSR constructor keeps them as they are (int64
+    ones it scans and converts, ~0.5 ms at 10,000 cells)."""
+    lower = np.zeros(n, np.int32)
+    upper = np.zeros(n, np.int32)
     for t in range(len(a)):
         upper[a[t]] += 1
         lower[b[t]] += 1
-    indptr = np.zeros(n + 1, np.int64)
+    indptr = np.zeros(n + 1, np.int32)
     for r in range(n):
         indptr[r + 1] = indptr[r] + lower[r] + 1 + upper[r]
     low = indptr[:-1].copy()                 # each row's next lower slot ...
     up = indptr[:-1] + lower + 1             # ... and upper slot
-    indices = np.empty(indptr[n], np.int64)
+    indices = np.empty(indptr[n], np.int32)
     data = np.empty(indptr[n])
     for r in range(n):
         indices[indptr[r] + lower[r]] = r

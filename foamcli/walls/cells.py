@@ -37,6 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .cellcg import jacobi_cg
 from .cellpass import cap_pass, face_sums, pressure_faces, symmetric_csr
 from .disk import CHUNK, Boundary, _area_share, boundary, lens_volume, moments, solid_angle
 
@@ -174,16 +175,15 @@ def pressures(R, weight, i, j, area, total, edges, start=None) -> np.ndarray:
     # the faces to known pressures move to the right-hand side
     a, b, w, known = pressure_faces(where, i, j, area, P, len(u))
     rhs += known
-    A = sp.csr_matrix(symmetric_csr(len(u), a, b, -w, total[u] + tie)[::-1], shape=(len(u), len(u)))
-    if len(u) <= DIRECT_PRESSURES:
-        P[u] = spla.spsolve(A.tocsc(), rhs)
+    k = len(u)
+    indptr, indices, data = symmetric_csr(k, a, b, -w, total[u] + tie)
+    if k <= DIRECT_PRESSURES:
+        P[u] = spla.spsolve(sp.csc_matrix((data, indices, indptr), shape=(k, k)), rhs)   # symmetric
         return P
     # conjugate gradients, Jacobi-preconditioned (a direct solve fills in: ~1 s at 10,000)
-    diag = total[u] + tie
     x0 = P[u] if start is None or len(start) != n else np.where(np.isfinite(start[u]), start[u], P[u])
-    x, _ = spla.cg(A, rhs, x0=x0, rtol=PRESSURE_RTOL, maxiter=10 * len(u),
-                   M=sp.diags(1.0 / diag))
-    P[u] = x
+    P[u], _, _ = jacobi_cg(indptr, indices, data, np.zeros(k), np.ones(k, np.bool_), rhs, x0,
+                           PRESSURE_RTOL, 10 * k)
     return P
 
 
