@@ -229,8 +229,8 @@ def test_enclosed_pressures_by_cg_from_any_start_are_the_direct_solve_s(monkeypa
 def test_the_cells_compiled_cg_solves_a_shifted_subsystem_as_scipy_does():
     """walls/cellcg.jacobi_cg on a graph Laplacian plus free areas (the volume Jacobian's
     form), shifted and restricted to some rows, against a direct solve of that
-    subsystem; a zero right-hand side gives 0, an indefinite system and too few
-    iterations say they did not converge."""
+    subsystem, the same bits on one thread as on all; a zero right-hand side gives 0, an
+    indefinite system and too few iterations say they did not converge."""
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
     from foamcli.walls.cellcg import csr_diagonal, jacobi_cg
@@ -257,6 +257,15 @@ def test_the_cells_compiled_cg_solves_a_shifted_subsystem_as_scipy_does():
     assert converged and 5 < iterations < 10 * n
     np.testing.assert_allclose(x[on], want, rtol=1e-8, atol=1e-10 * np.abs(want).max())
     assert np.all(x[~active] == 0.0)
+    import numba
+    threads = numba.get_num_threads()
+    try:                                       # its product is parallel over rows: same bits
+        numba.set_num_threads(1)
+        one, _, _ = jacobi_cg(indptr, indices, data, shift, active, rhs, np.zeros(n), 1e-12, 10 * n)
+    finally:
+        numba.set_num_threads(threads)
+    again, _, _ = jacobi_cg(indptr, indices, data, shift, active, rhs, np.zeros(n), 1e-12, 10 * n)
+    assert np.array_equal(one, again)
     zero, its, ok = jacobi_cg(indptr, indices, data, shift, active, np.zeros(n), rhs, 1e-9, 100)
     assert ok and its == 0 and not zero.any()
     _, _, ok = jacobi_cg(indptr, indices, data, shift, active, rhs, np.zeros(n), 1e-12, 3)

@@ -8,7 +8,9 @@ loop of a few dozen iterations), and the scipy matrices they need ~2-3 ms more t
 (the pressures' CSR constructor checking and converting its int64 arrays, the Newton
 step's Jacobian plus a diagonal, its diagonal read twice). Here the matrix is read as
 the arrays that make it, and a shift of the diagonal and a set of rows are arguments.
-The iteration is scipy's (Jacobi-preconditioned, stopping where |r| <= rtol |b|).
+The iteration is scipy's (Jacobi-preconditioned, stopping where |r| <= rtol |b|); its
+product runs its rows in parallel (a moving 10,000-bubble foam's pressures: ~8,400
+unknowns, 11-37 iterations a step, 0.38 ms an iteration on one thread, 0.25 on two).
 
 The kernels read the indices as uint32 (views of scipy's int32, no copy): numba checks
 every signed index for wrapping around from the end, which doubled the product's time.
@@ -47,11 +49,12 @@ def _diagonal(indptr, indices, data):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, parallel=True)
 def _product(indptr, indices, data, shift, active, x, out):
     """out = (A + diag(shift)) x on the rows ``active`` (0 elsewhere), for x that is 0
-    off them (so the columns need no test)."""
-    for r in range(len(indptr) - 1):
+    off them (so the columns need no test). Rows in parallel, each summed in its order:
+    the same bits on any number of threads."""
+    for r in nb.prange(len(indptr) - 1):
         s = 0.0
         if active[r]:
             s = shift[r] * x[r]
