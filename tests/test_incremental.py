@@ -334,3 +334,23 @@ def test_the_frame_offsets_are_numpy_s():
         # atol: the rounding of coordinates of ~0.3 m in offsets of ~1e-4 m, squared
         np.testing.assert_allclose(offsets, want, rtol=1e-12, atol=1e-18)
     assert np.median(got[0]) < 1e-6 < np.median(got[1])        # the fit carries them home
+
+
+def test_the_rigid_fit_s_cross_covariance_is_numpy_s():
+    """sim/rigid.centred_products (the centroids and Kabsch's cross-covariance, compiled)
+    against the numpy statement, on a foam far from the origin (the centring matters), and
+    the fit recovers a known turn and shift."""
+    from foamcli.sim.rigid import centred_products, fit_rigid
+    rng = np.random.default_rng(8)
+    before = rng.uniform(-0.5, 0.5, (2000, 3)) + [40.0, -7.0, 3.0]
+    angle = 0.7
+    turn = np.array([[1, 0, 0], [0, np.cos(angle), -np.sin(angle)], [0, np.sin(angle), np.cos(angle)]])
+    now = (before - before.mean(axis=0)) @ turn.T + [-3.0, 2.0, 11.0]
+    c_b, c_n, cross = centred_products(before, now)
+    np.testing.assert_allclose(c_b, before.mean(axis=0), rtol=1e-13)
+    np.testing.assert_allclose(c_n, now.mean(axis=0), rtol=1e-13, atol=1e-13)
+    want = (before - before.mean(axis=0)).T @ (now - now.mean(axis=0))
+    np.testing.assert_allclose(cross, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+    fitted, _, c_now = fit_rigid(before[::3], now[::3])        # rows taken: not contiguous
+    np.testing.assert_allclose(fitted, turn, atol=1e-12)
+    np.testing.assert_allclose(c_now, now[::3].mean(axis=0), rtol=1e-12)

@@ -8,10 +8,37 @@ import numpy as np
 def fit_rigid(before: np.ndarray, now: np.ndarray):
     """(turn (3, 3), c_before (3,), c_now (3,)) with now - c_now ≈ turn (before - c_before),
     least squares over the rows of ``before`` and ``now`` (k, 3)."""
-    c_before, c_now = before.mean(axis=0), now.mean(axis=0)
-    u, _, vt = np.linalg.svd((before - c_before).T @ (now - c_now))
+    c_before, c_now, cross = centred_products(np.ascontiguousarray(before, dtype=float),
+                                              np.ascontiguousarray(now, dtype=float))
+    u, _, vt = np.linalg.svd(cross)
     flip = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
     return vt.T @ np.diag([1.0, 1.0, flip]) @ u.T, c_before, c_now
+
+
+@nb.njit(cache=True)
+def centred_products(before, now):
+    """The centroids of ``before`` and ``now`` (k, 3) and (before - c_before)ᵀ (now - c_now),
+    (3, 3): Kabsch's cross-covariance, a pass for the centroids and one for the products,
+    with no (k, 3) temporaries (numpy's means, differences and strided matrix product took
+    ~1.5 ms of every step of a 10,000-bubble foam, contacts._body)."""
+    k = len(before)
+    c_before = np.zeros(3)
+    c_now = np.zeros(3)
+    for t in range(k):
+        for c in range(3):
+            c_before[c] += before[t, c]
+            c_now[c] += now[t, c]
+    c_before /= max(k, 1)
+    c_now /= max(k, 1)
+    cross = np.zeros((3, 3))
+    for t in range(k):
+        b0, b1, b2 = before[t, 0] - c_before[0], before[t, 1] - c_before[1], before[t, 2] - c_before[2]
+        for c in range(3):
+            x = now[t, c] - c_now[c]
+            cross[0, c] += b0 * x
+            cross[1, c] += b1 * x
+            cross[2, c] += b2 * x
+    return c_before, c_now, cross
 
 
 def internal_moves(before: np.ndarray, now: np.ndarray) -> np.ndarray:
