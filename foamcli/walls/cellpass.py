@@ -18,29 +18,31 @@ from .measure import _lens_series
 
 
 @nb.njit(cache=True)
-def face_sums(n, i, j, on, area, h_i, h_j, omega_i, omega_j, edge_i, edge_j):
+def face_sums(n, i, j, on, area, h_i, d, omega_i, omega_j, edge_i, edge_j):
     """Over the faces on (indices of pairs with area), for each of n cells: whether it has
     a face, whether its centre is on the far side of one (outside its cell), and the sums
     of its faces' solid angles, cones h A, areas and plateau edges (cells.plateau_edges),
-    each the i ends' plus the j ends'. i, j: the faces' ends, (len(on),)."""
+    each the i ends' plus the j ends'. i, j: the faces' ends, (len(on),); d: the pairs'
+    distances (the wall is d - h_i from p_j)."""
     has = np.zeros(n, np.bool_)
     outside = np.zeros(n, np.bool_)
     sums = np.zeros((8, n))           # Ω, h A, A, edges; at i ends (rows 0-3), j ends (4-7)
     for t in range(len(on)):
         q = on[t]
         a, b = i[t], j[t]
+        h_j = d[q] - h_i[q]
         has[a] = True
         has[b] = True
         if h_i[q] <= 0.0:
             outside[a] = True
-        if h_j[q] <= 0.0:
+        if h_j <= 0.0:
             outside[b] = True
         sums[0, a] += omega_i[q]
         sums[1, a] += h_i[q] * area[q]
         sums[2, a] += area[q]
         sums[3, a] += edge_i[q]
         sums[4, b] += omega_j[q]
-        sums[5, b] += h_j[q] * area[q]
+        sums[5, b] += h_j * area[q]
         sums[6, b] += area[q]
         sums[7, b] += edge_j[q]
     return has, outside, sums[0] + sums[4], sums[1] + sums[5], sums[2] + sums[6], sums[3] + sums[7]

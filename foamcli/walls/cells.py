@@ -55,7 +55,6 @@ class FaceGeometry:
     """What the cells need of each pair's wall, (m,) each, for pairs (i, j)."""
     area: np.ndarray         # F_ij, the face's area, m² (0: no face)
     h_i: np.ndarray          # the wall's signed distance from p_i (c_ij), m
-    h_j: np.ndarray          # ... and from p_j (d - c_ij), m
     omega_i: np.ndarray      # the face's signed solid angle seen from p_i, sr
     omega_j: np.ndarray      # ... from p_j
     lens: np.ndarray         # the Laplace cap's lens over the face, m³ (the smaller bubble's)
@@ -67,7 +66,13 @@ class FaceGeometry:
 
     @staticmethod
     def empty(m: int) -> "FaceGeometry":
-        return FaceGeometry(*(np.zeros(m) for _ in range(11)))
+        return FaceGeometry(*(np.zeros(m) for _ in range(10)))
+
+    @property
+    def h_j(self) -> np.ndarray:
+        """The wall's signed distance from p_j, d - c_ij, m: made when asked, not kept (a
+        field of ~230 bytes a bubble at 10,000), the same bits as the kernel's."""
+        return self.d - self.h_i
 
     def take_in_place(self, at) -> "FaceGeometry":
         """Only the pairs ``at`` (indices), in that order; returns self. Field by field,
@@ -95,7 +100,7 @@ def cut_face_geometry(r_i, r_j, c, d, rho, G, S, count, tol, angles) -> FaceGeom
     line's third bubble k."""
     b = len(rho)
     out = FaceGeometry.empty(b)
-    out.h_i[:], out.h_j[:], out.d[:] = c, d - c, d
+    out.h_i[:], out.d[:] = c, d
     kappa = curvature(r_i, r_j)
     # O(lines²) per face: batch faces with similar numbers of lines, not all padded to
     # the most crowded one
@@ -115,7 +120,7 @@ def whole_face_geometry(r_i, r_j, c, d, rho) -> FaceGeometry:
     """FaceGeometry of walls that no third bubble cuts: whole disks."""
     b = len(rho)
     out = FaceGeometry.empty(b)
-    out.h_i[:], out.h_j[:], out.d[:] = c, d - c, d
+    out.h_i[:], out.d[:] = c, d
     edge = Boundary(np.zeros((b, 0)), np.zeros((b, 0)), np.zeros((b, 0)), np.full(b, 2.0 * np.pi))
     _fill(out, np.arange(b), edge, rho, r_i, r_j, curvature(r_i, r_j))
     return out
@@ -219,7 +224,7 @@ def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
     f = faces
     i_on, j_on = (i.take(on), j.take(on)) if ends is None else ends
     has_face, outside, omega, cones, total, edges = face_sums(
-        n, i_on, j_on, on, f.area, f.h_i, f.h_j, f.omega_i, f.omega_j, f.edge_i, f.edge_j)
+        n, i_on, j_on, on, f.area, f.h_i, f.d, f.omega_i, f.omega_j, f.edge_i, f.edge_j)
     # the centre is inside the cell when it is on its own side of every face
     free = R ** 2 * (4.0 * np.pi * ~outside - omega)
     cut_away = overlapping & ~has_face            # every wall hidden: no cell at all

@@ -196,7 +196,7 @@ def _geometry(p, r, i, j, c, rho, faced, pairs, G, S, count, tol, angles, fracti
                                       angles[:, keep]))
     whole = np.flatnonzero(faced & ~cut)
     out.put(whole, whole_face_geometry(r[i[whole]], r[j[whole]], c[whole], d[whole], rho[whole]))
-    out.h_i[:], out.h_j[:], out.d[:] = c, d - c, d
+    out.h_i[:], out.d[:] = c, d
     if fraction is not None:
         fraction[:] = np.where(faced, out.area / np.maximum(np.pi * rho ** 2, 1e-300), 0.0)
         fraction[~faced & (rho ** 2 <= 0.0)] = 1.0        # held pairs: as face_shares says

@@ -22,7 +22,7 @@ from .measure import LENS_NODES, LENS_WEIGHTS, _edges, _lens, _moments, _solid_a
 from .region import _boundary, _meets, _prune
 
 HIDERS = 4                   # bubbles kept per pair that together hid its wall (_meets' first round)
-FIELDS = ("area", "h_i", "h_j", "omega_i", "omega_j", "lens", "d", "polar", "quartic", "edge_i",
+FIELDS = ("area", "h_i", "omega_i", "omega_j", "lens", "d", "polar", "quartic", "edge_i",
           "edge_j")
 
 
@@ -51,11 +51,11 @@ def _smoothstep(x):
 
 @nb.njit(cache=True, parallel=True)
 def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geometry, hiders,
-                 weight, area, h_i, h_j, omega_i, omega_j, lens, dist, polar, quartic, edge_i,
+                 weight, area, h_i, omega_i, omega_j, lens, dist, polar, quartic, edge_i,
                  edge_j, nodes, weights, parts):
     """For the pairs ``subset`` of (pi, pj): face weights (faces.face_weights) into
     ``weight`` and, with ``geometry``, their FaceGeometry fields (cells.py) into area, h_i,
-    h_j, omega_i, omega_j, lens, dist, polar, quartic, edge_i, edge_j (all indexed like the pairs:
+    omega_i, omega_j, lens, dist, polar, quartic, edge_i, edge_j (all indexed like the pairs:
     the others are left as they are). Third bubbles come from
     the overlap graph (indptr, indices: CSR, sorted rows). ``hiders`` (m, HIDERS),
     indexed like the pairs: the bubbles that hid each pair's wall when it was last
@@ -97,7 +97,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
             d, nx, ny, nz, c, rho2 = _axis(p, r, i, j)
             weight[q] = 0.0
             if geometry:
-                _clear(q, c, d, area, h_i, h_j, omega_i, omega_j, lens, dist, polar, quartic,
+                _clear(q, c, d, area, h_i, omega_i, omega_j, lens, dist, polar, quartic,
                        edge_i, edge_j)
             if rho2 <= 0.0:
                 _hidden_by(hide, -1)
@@ -175,11 +175,11 @@ def _misses(s, gn, rho, scale):
 
 
 @nb.njit(cache=True, inline="always")
-def _clear(q, c, d, area, h_i, h_j, omega_i, omega_j, lens, dist, polar, quartic, edge_i, edge_j):
+def _clear(q, c, d, area, h_i, omega_i, omega_j, lens, dist, polar, quartic, edge_i, edge_j):
     """Pair q's FaceGeometry where it has no face: its axis, nothing else."""
     area[q], omega_i[q], omega_j[q], lens[q] = 0.0, 0.0, 0.0, 0.0
     polar[q], quartic[q], edge_i[q], edge_j[q] = 0.0, 0.0, 0.0, 0.0
-    h_i[q], h_j[q], dist[q] = c, d - c, d
+    h_i[q], dist[q] = c, d
 
 
 @nb.njit(cache=True, inline="always")
