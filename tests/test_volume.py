@@ -246,6 +246,9 @@ def test_the_cells_compiled_cg_solves_a_shifted_subsystem_as_scipy_does():
     indptr, indices, data = symmetric_csr(n, a, b, -w, diag)
     A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
     assert np.array_equal(csr_diagonal(indptr, indices, data), A.diagonal())
+    # int64 index arrays (a scipy matrix past 2**31 entries) are read as such, not viewed
+    assert np.array_equal(csr_diagonal(indptr.astype(np.int64), indices.astype(np.int64), data),
+                          A.diagonal())
     shift = rng.uniform(0.0, 0.1, n)
     active = rng.uniform(size=n) < 0.8
     rhs = rng.normal(size=n)

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from ..errors import SimulationError
 from ..walls.cellcg import csr_diagonal, jacobi_cg
 

@@ -12,8 +12,9 @@ The iteration is scipy's (Jacobi-preconditioned, stopping where |r| <= rtol |b|)
 product runs its rows in parallel (a moving 10,000-bubble foam's pressures: ~8,400
 unknowns, 11-37 iterations a step, 0.38 ms an iteration on one thread, 0.25 on two).
 
-The kernels read the indices as uint32 (views of scipy's int32, no copy): numba checks
-every signed index for wrapping around from the end, which doubled the product's time.
+The kernels read the indices as uint32 (views of scipy's int32, no copy; other index
+arrays are copied): numba checks every signed index for wrapping around from the end,
+which doubled the product's time.
 """
 from __future__ import annotations
 
@@ -23,18 +24,28 @@ import numba as nb
 import numpy as np
 
 
+def _unsigned(index: np.ndarray) -> np.ndarray:
+    """An index array as uint32: a view of int32 (scipy's, symmetric_csr's), else a copy."""
+    index = np.asarray(index)
+    if index.dtype == np.int32:
+        return index.view(np.uint32)
+    if len(index) and (index.min() < 0 or index.max() > np.iinfo(np.uint32).max):
+        raise ValueError("CSR indices out of uint32 range")
+    return index.astype(np.uint32)
+
+
 def csr_diagonal(indptr, indices, data) -> np.ndarray:
-    """The diagonal (n,) of the n x n CSR matrix (indptr, indices, data; int32 indices)."""
-    return _diagonal(indptr.view(np.uint32), indices.view(np.uint32), data)
+    """The diagonal (n,) of the n x n CSR matrix (indptr, indices, data)."""
+    return _diagonal(_unsigned(indptr), _unsigned(indices), data)
 
 
 def jacobi_cg(indptr, indices, data, shift, active, b, x0, rtol: float, maxiter: int):
     """x (n,) with (A + diag(shift)) x = b on the rows ``active`` (n,) bool, the others
     left out of the system (x = 0 there), for A the symmetric n x n CSR matrix (indptr,
-    indices, data; int32 indices); from x0, Jacobi-preconditioned, until |r| <= rtol |b|.
+    indices, data); from x0, Jacobi-preconditioned, until |r| <= rtol |b|.
     Returns (x, iterations, converged): not converged where maxiter ran out, the iteration
     broke down (a direction of no curvature) or a number became NaN."""
-    return _jacobi_cg(indptr.view(np.uint32), indices.view(np.uint32), data,
+    return _jacobi_cg(_unsigned(indptr), _unsigned(indices), data,
                       np.asarray(shift, float), np.asarray(active, np.bool_), np.asarray(b, float),
                       np.asarray(x0, float), float(rtol), int(maxiter))
 
@@ -45,7 +56,7 @@ def _diagonal(indptr, indices, data):
     out = np.zeros(n)
     for r in range(n):
         for e in range(indptr[r], indptr[r + 1]):
-            out[r] += data[e] * (indices[e] == r)      # branch-free: 5x faster here
+            out[r] += data[e] * (indices[e] == r)      # branch-free: its outcome is unpredictable
     return out
 
 
