@@ -159,7 +159,9 @@ def timing_notes(t) -> list[str]:
             "large foams' parallel CG) took "
             f"{_fmt(c.get('first_run_s'))} s with an empty numba cache (the first run on a "
             f"machine, every kernel compiled) and {_fmt(c.get('cached_s'))} s with the cache "
-            "that left."]
+            "that left" + (f" (issue 15's target for the first: under {_fmt(c['target_s'])} s, "
+                           f"{'met' if c.get('met') else 'not met'} on this machine)."
+                           if "target_s" in c else ".")]
 
 
 def accuracy_tables(a) -> str:

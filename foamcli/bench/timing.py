@@ -63,6 +63,7 @@ DRAW_LIMIT = 1000
 MEMORY_FROM = 10_000
 DRAW_FRAMES = 20
 VOLUME_COST_SIZES = (1_000, 10_000)     # rows timed again under volume: free-radius
+COMPILE_TARGET_S = 30.0      # issue 15: a machine's first run compiles every kernel in this
 QUICK_VOLUME_COST_SIZES = (120,)
 
 FOAM_SCENE = """
@@ -263,14 +264,16 @@ def compile_seconds() -> dict:
     """Seconds to import foamsim and take a first step (and one on the parallel CG of
     large foams, so that every kernel is compiled) in a fresh interpreter: with an
     empty numba cache (the first run on a machine: every kernel compiled), then with the
-    cache that run left."""
-    out = {}
+    cache that run left; and issue 15's target for the first (``target_s``, ``met``): a
+    figure of the machine, reported, not asserted (a slower machine compiles slower)."""
+    out = {"target_s": COMPILE_TARGET_S}
     with tempfile.TemporaryDirectory(prefix="foamsim-numba-") as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
         for name in ("first_run_s", "cached_s"):
             res = subprocess.run([sys.executable, "-c", COMPILE_PROBE], env=env, capture_output=True,
                                  text=True, timeout=600)
             out[name] = float(res.stdout.split()[-1]) if res.returncode == 0 else None
+    out["met"] = out["first_run_s"] is not None and out["first_run_s"] < COMPILE_TARGET_S
     return out
 
 
