@@ -170,6 +170,15 @@ def test_rendering_twice_gives_identical_pngs(tmp_path):
         assert (tmp_path / "one" / n).read_bytes() == (tmp_path / "two" / n).read_bytes()
 
 
+# a render from a trajectory decides each frame's walls with a contact finder of its own
+# (pipeline._trajectory_frames), the simulating one with the simulator's: each decides
+# them on reference positions within the reuse distance (1e-4 r_min) of the frame's, so
+# a curved wall's cap may differ by that much; drawn, at most one level in a few pixels
+# (on an AMD EPYC: one pixel of 3,072 by one level in frames 2 and 3; on a Xeon none)
+TRAJECTORY_LEVELS = 1
+TRAJECTORY_PIXELS = 0.005
+
+
 def test_render_from_saved_trajectory_matches_simulating(tmp_path):
     sc = write_scene(tmp_path, SMALL.format(steps=30))
     res = foamsim("simulate", sc, "-o", tmp_path / "t.npz")
@@ -178,8 +187,15 @@ def test_render_from_saved_trajectory_matches_simulating(tmp_path):
     assert res.returncode == 0, res.stderr
     res = foamsim("render", sc, "-o", tmp_path / "b" / "f_#.png")
     assert res.returncode == 0, res.stderr
+    def frame(folder, k):
+        return np.asarray(Image.open(tmp_path / folder / f"f_{k}.png"), dtype=int)
     for k in range(4):
-        assert (tmp_path / "a" / f"f_{k}.png").read_bytes() == (tmp_path / "b" / f"f_{k}.png").read_bytes()
+        diff = np.abs(frame("a", k) - frame("b", k)).max(axis=-1)
+        assert diff.max() <= TRAJECTORY_LEVELS
+        assert np.count_nonzero(diff) <= TRAJECTORY_PIXELS * diff.size
+    # the frames are of a scene that moves: the tolerance is far below their differences
+    moved = np.abs(frame("b", 0) - frame("b", 3)).max(axis=-1)
+    assert moved.max() > 10 * TRAJECTORY_LEVELS and np.count_nonzero(moved) > 10 * TRAJECTORY_PIXELS * moved.size
 
 
 def test_default_show_renders_end_to_end_at_low_quality(tmp_path):
