@@ -94,6 +94,33 @@ def test_the_grid_search_finds_exactly_the_pairs_within_reach(spread):
     assert np.array_equal(a * n + b, expect)         # by row, each row sorted
 
 
+def test_the_grid_search_writes_in_one_pass_what_it_expects_and_again_what_it_did_not():
+    """grid.search_shares with each share's pairs from the last search (one pass), with
+    too little room for some shares (written again, exact) and with far too much: the
+    same pairs as without an estimate, the brute force's, and the shares' counts add up."""
+    from foamcli.sim.grid import search_shares
+    rng = np.random.default_rng(5)
+    n = 900
+    p = rng.uniform(-0.2, 0.2, (n, 3))
+    r = rng.uniform(0.02, 0.05, n)
+    alive = np.ones(n, bool)
+    skin = 0.3 * r.max()
+    want = brute_force_within(p, r, skin, alive)
+    first = search_shares(p, r, skin, alive)
+    assert first.shares is not None and len(first.shares) > 1
+    assert first.shares.sum() == len(want[0]) > 5 * n
+    short = first.shares.copy()
+    short[::2] //= 3                                   # a third of the pairs: no room
+    for expect in (first.shares, short, first.shares * 4 + 1000):
+        got = search_shares(p, r, skin, alive, expect=expect)
+        assert np.array_equal(got.pairs[0], want[0]) and np.array_equal(got.pairs[1], want[1])
+        assert np.array_equal(got.shares, first.shares)
+    moved = p + rng.normal(0, 0.01, p.shape)           # the next list, from the last's shares
+    got = search_shares(moved, r, skin, alive, expect=first.shares)
+    want = brute_force_within(moved, r, skin, alive)
+    assert np.array_equal(got.pairs[0] * n + got.pairs[1], want[0] * n + want[1])
+
+
 def test_a_few_fast_bubbles_have_their_own_pairs_listed_again():
     """Bubbles that moved a third of the skin get their pairs listed again, the rest keep
     theirs: the overlaps stay exact, and the whole list is made only once."""

@@ -8,12 +8,18 @@ grid costs nothing where there are no bubbles (one that flew off does not blow i
 a small bubble searches a small box. A bubble's row comes out sorted: the pairs are in
 (i, j) order with no sort of them all (the cKDTree's query_pairs, which this replaces,
 gave ~1,000,000 pairs of a moving 10,000-bubble foam in no order, for a filter and a sort
-that cost 3x the query). And the pass over the candidates that finds which overlap
-(overlap_pass), one loop instead of a dozen numpy passes over ~500,000 pairs.
+that cost 3x the query). The rows are searched in shares, one thread each, each writing
+its rows one after another into a stretch of one buffer; the stretches are sized by what
+each share found last time (the neighbour list keeps it), so one pass both counts and
+writes (a pass that counted first was a third of a moving 10,000-bubble foam's 37 ms
+rebuild); where a share finds more than its room, the search runs again with the counts. And the pass
+over the candidates that finds which overlap (overlap_pass), one loop instead of a dozen
+numpy passes over ~500,000 pairs.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
@@ -23,18 +29,37 @@ from ..parallel import threads
 CELL_SHARE = 0.5     # a cell's side, x the median bubble's reach 2 r + skin
 ROUNDING = 1e-9      # x the coordinates' size: a search box's pad against rounding
 COLUMNS_PER_BUBBLE = 8   # the table of columns has at most this many per bubble
+SHARE_ROOM = 0.15        # a share's room for pairs: this much over what it had last
+SHARE_PAD = 256          # ... and this many more
 
 
 def pairs_within(p: np.ndarray, r: np.ndarray, skin: float, alive: np.ndarray,
-                 rows: np.ndarray | None = None):
+                 rows: np.ndarray | None = None, expect: np.ndarray | None = None):
     """Pairs (i, j) of alive bubbles with |p_j - p_i|² < (r_i + r_j + skin)², compared
     as neighbours._squared_distances would compute them; p (n, 3), r (n,). Without ``rows``: every
     such pair with i < j, sorted by (i, j). With ``rows`` (indices, sorted): the pairs
     (a, b) of each bubble a of them with every other b, by a, each row sorted (a pair of
-    two such bubbles comes twice). int64 arrays."""
+    two such bubbles comes twice). int64 arrays.
+
+    ``expect``: how many pairs each share of the rows had in a search like this one (the
+    ``shares`` attribute of a SearchShares the caller kept from the last), so that one
+    pass writes them (else a first pass counts them)."""
+    return search_shares(p, r, skin, alive, rows, expect).pairs
+
+
+@dataclass
+class SearchShares:
+    """pairs_within's result and how many pairs each share of its rows held (the next
+    search's ``expect``)."""
+    pairs: tuple                     # (a, b), int64
+    shares: np.ndarray | None        # (shares,) int64; None: no search was made
+
+
+def search_shares(p, r, skin, alive, rows=None, expect=None) -> SearchShares:
+    """pairs_within, and how many pairs each share of the rows held."""
     live = np.flatnonzero(alive & np.all(np.isfinite(p), axis=1))   # NaN overlaps nothing
     if len(live) < 2:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return SearchShares((np.zeros(0, np.int64), np.zeros(0, np.int64)), None)
     q = np.ascontiguousarray(p[live])
     lo = q.min(axis=0)
     reach = 2.0 * r[live] + skin
@@ -57,12 +82,30 @@ def pairs_within(p: np.ndarray, r: np.ndarray, skin: float, alive: np.ndarray,
             np.ascontiguousarray(cell[order, 2]), live[order], np.ascontiguousarray(q[order].T),
             np.ascontiguousarray(r[live[order]]), upper)
     counts = np.zeros(len(rows), np.int64)
-    _search(*args, counts, counts, np.zeros(0, np.int64), 4 * threads())
-    start = np.zeros(len(rows), np.int64)
-    np.cumsum(counts[:-1], out=start[1:])
-    j = np.empty(int(counts.sum()), np.int64)
-    _search(*args, counts, start, j, 4 * threads())
-    return np.repeat(rows, counts), j
+    parts = max(1, min(len(rows), 4 * threads()))
+    ends = np.zeros(parts, np.int64)
+    if expect is None or len(expect) != parts:
+        # no estimate: a pass that counts (an empty buffer: every share overflows it)
+        _search(*args, counts, np.zeros(parts + 1, np.int64), np.zeros(0, np.int64), ends)
+        room = ends.copy()
+    else:
+        room = (np.asarray(expect) * (1.0 + SHARE_ROOM)).astype(np.int64) + SHARE_PAD
+    bounds = np.zeros(parts + 1, np.int64)
+    np.cumsum(room, out=bounds[1:])
+    j = np.empty(int(bounds[-1]), np.int64)
+    _search(*args, counts, bounds, j, ends)
+    if np.any(ends > bounds[1:]):                 # a share had more than expected: again, exact
+        bounds[1:] = np.cumsum(ends - bounds[:-1])
+        j = np.empty(int(bounds[-1]), np.int64)
+        _search(*args, counts, bounds, j, ends)
+    shares = ends - bounds[:-1]
+    # the shares' pairs one after another, in the buffer itself (left, in order)
+    at = int(shares[0])
+    for share in range(1, parts):
+        j[at:at + shares[share]] = j[bounds[share]:ends[share]]
+        at += int(shares[share])
+    j.resize(at, refcheck=False)                   # a realloc to size: no copy of it all
+    return SearchShares((np.repeat(rows, counts), j), shares)
 
 
 @nb.njit(cache=True, inline="always")
@@ -87,14 +130,19 @@ def _cell_range(x, box, lo, side, width):
 
 @nb.njit(cache=True, parallel=True)
 def _search(p, r, skin, rows, lo, side, rmax, pad, nx, ny, first, cz, ids, at_p, at_r, upper,
-            counts, start, out, parts):
+            counts, bounds, out, ends):
     """For each bubble a = rows[t]: its partners b (b > a where ``upper``) within
-    r_a + r_b + skin, counted into counts[t] where ``out`` is empty, else written to
-    out[start[t]:] and sorted. The bubbles ``ids`` by column (x, y) of an nx x ny table,
-    column c's from first[c] to first[c + 1], by their z cells cz; at_p (3, m), at_r (m,):
-    their positions and radii in that order (read in turn, not from all over p)."""
-    parts = max(1, min(len(rows), parts))
+    r_a + r_b + skin, counted into counts[t], and written where there is room: the rows
+    are dealt out in len(bounds) - 1 shares, in order, and share q writes its rows'
+    partners one row after another, each row sorted, from out[bounds[q]], up to
+    bounds[q + 1]; ends[q]: where its rows end (past bounds[q + 1]: they did not fit, and
+    from the row that did not fit on none is written). The bubbles ``ids`` by column (x,
+    y) of an nx x ny table, column c's from first[c] to first[c + 1], by their z cells cz;
+    at_p (3, m), at_r (m,): their positions and radii in that order (read in turn, not
+    from all over p)."""
+    parts = len(bounds) - 1
     for part in nb.prange(parts):
+        at, stop = bounds[part], bounds[part + 1]
         for t in range(part * len(rows) // parts, (part + 1) * len(rows) // parts):
             a = rows[t]
             box = r[a] + rmax + skin + pad
@@ -104,7 +152,6 @@ def _search(p, r, skin, rows, lo, side, rmax, pad, nx, ny, first, cz, ids, at_p,
             z1 = math.floor((p[a, 2] + box - lo[2]) / side)
             pax, pay, paz, ra = p[a, 0], p[a, 1], p[a, 2], r[a]
             found = 0
-            at = start[t]
             for x in range(x0, x1 + 1):
                 for y in range(y0, y1 + 1):
                     c = x * ny + y
@@ -124,14 +171,15 @@ def _search(p, r, skin, rows, lo, side, rmax, pad, nx, ny, first, cz, ids, at_p,
                         d2 += dz * dz
                         reach = ra + at_r[s] + skin          # r_i + r_j: the same either way
                         if d2 < reach * reach:
-                            if len(out):
+                            if at + found < stop:
                                 out[at + found] = b
                             found += 1
                         s += 1
-            if len(out):
+            if at + found <= stop:
                 out[at:at + found].sort()
-            else:
-                counts[t] = found
+            counts[t] = found
+            at += found
+        ends[part] = at
 
 
 @nb.njit(cache=True)

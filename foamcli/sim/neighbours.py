@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grid import overlap_pass, pairs_within, relisted
+from .grid import overlap_pass, pairs_within, relisted, search_shares
 
 SKIN = 0.3                   # Verlet skin, in units of the largest radius
 RELIST_FRACTION = 0.1        # more bubbles than this share moving a third of it: a new list
@@ -44,6 +44,7 @@ class NeighbourList:
         self._list_alive = None
         self._cand = (np.zeros(0, int), np.zeros(0, int))
         self._overlap = None         # the last full overlap pass (see overlapping)
+        self._shares = None          # the last whole list's pairs by share of its search
         self.list_builds = 0         # whole lists made
         self.relists = 0             # lists with some bubbles' pairs made again
 
@@ -69,7 +70,8 @@ class NeighbourList:
                 fast = None
         if fast is None:
             self._cand = self._overlap = None          # the old lists can go first
-            self._cand = pairs_within(p, r, self.skin, alive)
+            found = search_shares(p, r, self.skin, alive, expect=self._shares)
+            self._cand, self._shares = found.pairs, found.shares
             self._list_p, self._list_r, self._list_alive = p.copy(), r.copy(), alive.copy()
             self.list_builds += 1
         else:
