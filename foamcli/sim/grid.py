@@ -8,13 +8,13 @@ grid costs nothing where there are no bubbles (one that flew off does not blow i
 a small bubble searches a small box. A bubble's row comes out sorted: the pairs are in
 (i, j) order with no sort of them all (the cKDTree's query_pairs, which this replaces,
 gave ~1,000,000 pairs of a moving 10,000-bubble foam in no order, for a filter and a sort
-that cost 3x the query). The rows are searched in shares, one thread each, each writing
+that cost 3x the query). The rows are searched in shares (a few a thread), each writing
 its rows one after another into a stretch of one buffer; the stretches are sized by what
 each share found last time (the neighbour list keeps it), so one pass both counts and
-writes (a pass that counted first was a third of a moving 10,000-bubble foam's 37 ms
-rebuild); where a share finds more than its room, the search runs again with the counts. And the pass
-over the candidates that finds which overlap (overlap_pass), one loop instead of a dozen
-numpy passes over ~500,000 pairs.
+writes (a pass that counted first was 14 ms of a moving 10,000-bubble foam's 45 ms
+rebuild); where a share finds more than its room, the search runs again with the counts.
+And the pass over the candidates that finds which overlap (overlap_pass), one loop
+instead of a dozen numpy passes over ~500,000 pairs.
 """
 from __future__ import annotations
 
