@@ -121,6 +121,24 @@ def test_the_grid_search_writes_in_one_pass_what_it_expects_and_again_what_it_di
     assert np.array_equal(got.pairs[0] * n + got.pairs[1], want[0] * n + want[1])
 
 
+def test_rows_longer_than_the_rank_sort_takes_come_out_sorted_too():
+    """A clump so dense that every row holds more partners than grid._sort_row sorts by
+    rank (numpy's sort takes those), beside a sparse foam whose rows it sorts by rank:
+    the brute force's pairs, in order."""
+    from foamcli.sim.grid import RANK_SORT_MAX
+    rng = np.random.default_rng(8)
+    clump = rng.uniform(-0.01, 0.01, (RANK_SORT_MAX + 60, 3))
+    sparse = rng.uniform(0.5, 1.0, (500, 3))
+    p = np.concatenate([clump, sparse])
+    r = rng.uniform(0.02, 0.04, len(p))
+    alive = np.ones(len(p), bool)
+    skin = 0.3 * r.max()
+    want = brute_force_within(p, r, skin, alive)
+    got = pairs_within(p, r, skin, alive)
+    assert np.bincount(got[0], minlength=len(p))[0] > RANK_SORT_MAX
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+
+
 def test_a_few_fast_bubbles_have_their_own_pairs_listed_again():
     """Bubbles that moved a third of the skin get their pairs listed again, the rest keep
     theirs: the overlaps stay exact, and the whole list is made only once."""

@@ -31,6 +31,7 @@ ROUNDING = 1e-9      # x the coordinates' size: a search box's pad against round
 COLUMNS_PER_BUBBLE = 8   # the table of columns has at most this many per bubble
 SHARE_ROOM = 0.15        # a share's room for pairs: this much over what it had last
 SHARE_PAD = 256          # ... and this many more
+RANK_SORT_MAX = 128      # a row of up to this many partners is sorted by rank (_sort_row)
 
 
 def pairs_within(p: np.ndarray, r: np.ndarray, skin: float, alive: np.ndarray,
@@ -109,6 +110,23 @@ def search_shares(p, r, skin, alive, rows=None, expect=None) -> SearchShares:
 
 
 @nb.njit(cache=True, inline="always")
+def _sort_row(out, at, w, tmp):
+    """out[at:at + w] sorted (distinct values): by rank, a branch-free count the compiler
+    vectorises, up to RANK_SORT_MAX values (tmp: scratch of that many); numpy's sort above."""
+    if w > RANK_SORT_MAX:
+        out[at:at + w].sort()
+        return
+    for t in range(w):
+        tmp[t] = out[at + t]
+    for t in range(w):
+        v = tmp[t]
+        rank = 0
+        for u in range(w):
+            rank += tmp[u] < v
+        out[at + rank] = v
+
+
+@nb.njit(cache=True, inline="always")
 def _first_at_or_after(cz, lo, hi, z):
     """The first s in [lo, hi) with cz[s] >= z (cz sorted there)."""
     while lo < hi:
@@ -142,6 +160,7 @@ def _search(p, r, skin, rows, lo, side, rmax, pad, nx, ny, first, cz, ids, at_p,
     from all over p)."""
     parts = len(bounds) - 1
     for part in nb.prange(parts):
+        tmp = np.empty(RANK_SORT_MAX, np.int64)
         at, stop = bounds[part], bounds[part + 1]
         for t in range(part * len(rows) // parts, (part + 1) * len(rows) // parts):
             a = rows[t]
@@ -176,7 +195,7 @@ def _search(p, r, skin, rows, lo, side, rmax, pad, nx, ny, first, cz, ids, at_p,
                             found += 1
                         s += 1
             if at + found <= stop:
-                out[at:at + found].sort()
+                _sort_row(out, at, found, tmp)
             counts[t] = found
             at += found
         ends[part] = at
