@@ -250,11 +250,10 @@ def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
             mark[indices[a]] = i
         stamped[0] = i
     found = 0
-    for b in range(indptr[j], indptr[j + 1]):
-        k = indices[b]
-        if mark[k] == i and k != i and k != j:
-            third[found] = k
-            found += 1
+    for b in range(indptr[j], indptr[j + 1]):     # kept without a branch: a third of
+        k = indices[b]                            # them are not, at no pattern
+        third[found] = k
+        found += (mark[k] == i) & (k != i) & (k != j)
     # their lines in a loop of arithmetic alone (the compiler vectorises it), tested after
     for e in range(found):
         g1, g2, s = _line(p, r, i, third[e], c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
@@ -267,12 +266,11 @@ def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
         if _misses(s, gn, rho, scale):             # its half-plane misses the disk: hidden
             _hidden_by(hide, third[e])
             return -1
-        if gn < 1e-12 * scale:                     # k on the line through i and j, beyond
-            continue
         dd = s / gn
-        if dd < rho:
-            lines[2, w], slot[w] = dd, e           # (line e's s is read no more)
-            w += 1
+        # kept where it cuts the disk, without a branch (line e's s is read no more); not
+        # where k is on the line through i and j, beyond
+        lines[2, w], slot[w] = dd, e
+        w += (dd < rho) & (gn >= 1e-12 * scale)
     # ... then sorted deepest first, stable, by rank: a branch-free count the compiler
     # vectorises (~26 lines cut a moving foam's visible wall: an insertion sort of four
     # arrays, its branches unpredictable, was a sixth of the kernel)
