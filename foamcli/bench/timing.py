@@ -63,8 +63,8 @@ DRAW_LIMIT = 1000
 MEMORY_FROM = 10_000
 DRAW_FRAMES = 20
 VOLUME_COST_SIZES = (1_000, 10_000)     # rows timed again under volume: free-radius
-COMPILE_TARGET_S = 30.0      # issue 15: a machine's first run compiles every kernel in this
 QUICK_VOLUME_COST_SIZES = (120,)
+COMPILE_TARGET_S = 30.0      # issue 15: a machine's first run compiles every kernel in this
 
 FOAM_SCENE = """
 name: bench foam {n}
