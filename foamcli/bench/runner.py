@@ -161,7 +161,9 @@ def timing_notes(t) -> list[str]:
             f"machine, every kernel compiled) and {_fmt(c.get('cached_s'))} s with the cache "
             "that left" + (f" (issue 15's target for the first: under {_fmt(c['target_s'])} s, "
                            f"{'met' if c.get('met') else 'not met'} on this machine)."
-                           if "target_s" in c else ".")]
+                           if "target_s" in c else ".")
+            + (f" This run's own kernels took {_fmt(c['warm_s'])} s to compile or load before "
+               "its first row." if "warm_s" in c else "")]
 
 
 def accuracy_tables(a) -> str:

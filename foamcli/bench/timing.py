@@ -295,15 +295,19 @@ def warm_kernels() -> None:
 
 
 def run_timing(quick: bool, ctx=None, echo=None, sizes=None) -> dict:
-    """{rows, compile, criteria}: a row per size (default: QUICK_SIZES or FULL_SIZES)."""
+    """{rows, compile, criteria}: a row per size (default: QUICK_SIZES or FULL_SIZES);
+    compile (compile_seconds) with ``warm_s``: what this run took to compile its kernels,
+    or to load them from numba's cache, before its first row (warm_kernels)."""
     sizes = sizes or (QUICK_SIZES if quick else FULL_SIZES)
+    t = time.perf_counter()
     warm_kernels()
+    warm_s = time.perf_counter() - t
     rows = []
     for n in sizes:
         if echo:
             echo(f"  timing {n} bubbles ...")
         rows.append(time_row(n, quick, ctx, echo))
-    return {"rows": rows, "compile": compile_seconds(),
+    return {"rows": rows, "compile": {**compile_seconds(), "warm_s": warm_s},
             "foam": "foam: [{count: n, radius: [0.02, 0.05], seed: 11}], every other key the "
                     "scene default (gravity on, volume: preserve, contacts: walls, dt 0.01)",
             "moving_steps": QUICK_MOVING_STEPS if quick else MOVING_STEPS,
