@@ -139,6 +139,22 @@ def test_rows_longer_than_the_rank_sort_takes_come_out_sorted_too():
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
 
 
+def test_a_third_bubble_on_the_axis_of_a_wall_is_decided_without_a_fault():
+    """Three overlapping bubbles exactly in a row: the end one lies on the axis of the
+    first wall (its line in that wall's plane has no direction, |g| = 0). The middle
+    bubble hides the ends' wall; the two walls beside it are whole faces."""
+    from foamcli.walls.cells import FaceGeometry
+    from foamcli.walls.kernels import decide, no_hiders
+    from foamcli.walls.pairs import overlap_graph
+    p = np.array([[0.0, 0.0, 0.0], [0.03, 0.0, 0.0], [0.06, 0.0, 0.0]])
+    r = np.full(3, 0.05)
+    i, j = np.array([0, 0, 1]), np.array([1, 2, 2])
+    indptr, indices = overlap_graph(i, j, 3)
+    weight = np.full(3, np.nan)
+    decide(p, r, i, j, indptr, indices, np.arange(3), no_hiders(3), weight, FaceGeometry.empty(3))
+    assert np.array_equal(weight, [1.0, 0.0, 1.0])
+
+
 def test_a_few_fast_bubbles_have_their_own_pairs_listed_again():
     """Bubbles that moved a third of the skin get their pairs listed again, the rest keep
     theirs: the overlaps stay exact, and the whole list is made only once."""

@@ -268,7 +268,8 @@ def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
             return -1
         dd = s / gn
         # kept where it cuts the disk, without a branch (line e's s is read no more); not
-        # where k is on the line through i and j, beyond
+        # where k is on the line through i and j, beyond (gn = 0 there: the prange body
+        # divides in numpy's error model, inf, not an exception, and the test drops it)
         lines[2, w], slot[w] = dd, e
         w += (dd < rho) & (gn >= 1e-12 * scale)
     # ... then sorted deepest first, stable, by rank: a branch-free count the compiler
