@@ -4,10 +4,12 @@ import numpy as np
 import pytest
 
 from foamcli import build_model
-from foamcli.sim.contacts import ContactFinder
+from foamcli.sim.contacts import REUSE_DISTANCE, ContactFinder
 from foamcli.sim.solver import FoamSolver
 from foamcli.sim.model import initial_state
 from foamcli.sim.springs import SpringSet
+from foamcli.walls.cellpass import moved_volume
+from foamcli.walls.cells import cells
 from foamcli.walls.faces import face_geometry, face_weights
 from conftest import scene
 
@@ -107,7 +109,7 @@ def test_cells_kept_at_the_references_are_not_changed_by_their_use(settling_foam
     finder = ContactFinder(r, with_geometry=True)
     finder.springs(p, alive)
     first = finder.cells(r * 1.001, alive).volume.copy()
-    finder.cells(r * 1.01, alive, p, p * 1.01)
+    finder.cells(r * 1.01, alive, p * 1.01)
     assert finder._at_ref is not None
     again = finder.cells(r * 1.001, alive)
     np.testing.assert_array_equal(again.volume, first)
@@ -354,3 +356,40 @@ def test_the_rigid_fit_s_cross_covariance_is_numpy_s():
     fitted, _, c_now = fit_rigid(before[::3], now[::3])        # rows taken: not contiguous
     np.testing.assert_allclose(fitted, turn, atol=1e-12)
     np.testing.assert_allclose(c_now, now[::3].mean(axis=0), rtol=1e-12)
+
+
+def test_cells_are_carried_from_the_references(settling_foam):
+    """ContactFinder.cells carries the volumes from where the faces were decided (the
+    references), not from the state's positions: a foam stretched by less than the reuse
+    distance decides no wall again, and its cells carried to the stretched positions are
+    nearer a fresh finder's there than the cells held at the references. The carry is
+    first order in the walls' distances: with flat walls (each wall moves with its pair's
+    distance alone under a stretch) it leaves only second-order terms; the caps' change is
+    not carried, so the curved cells only come nearer."""
+    r, frames = settling_foam
+    p, alive = frames[-1], np.ones(len(r), bool)
+    centre = p.mean(axis=0)
+    tau = REUSE_DISTANCE * r.min()
+    stretch = 0.9 * tau / np.linalg.norm(p - centre, axis=1).max()
+    q = centre + (p - centre) * (1.0 + stretch)
+    finder = ContactFinder(r, with_geometry=True)
+    finder.springs(p, alive)
+    finder.springs(q, alive)
+    assert finder.visibility_evaluations == 1
+    fresh = ContactFinder(r, with_geometry=True)
+    fresh.springs(q, alive)
+    truth = fresh.cells(r, alive).volume
+    held = finder.cells(r, alive).volume
+    carried = finder.cells(r, alive, q).volume
+    assert np.abs(held - truth).max() > 1e-7 * (4 / 3 * np.pi * r.min() ** 3)    # a change to carry
+    assert np.abs(carried - truth).max() < 0.75 * np.abs(held - truth).max()
+
+    def flat(f):
+        i, j = f._vis_source
+        return cells(r, alive, i, j, f._geometry, curved=False).volume
+    i, j = finder._vis_source
+    g = finder._geometry
+    on = np.flatnonzero(g.area > 0)
+    flat_held = flat(finder)
+    flat_carried = flat_held + moved_volume(len(r), finder._vis_p, q, i[on], j[on], on, g.area, g.h_i, g.d)
+    assert np.abs(flat_carried - flat(fresh)).max() < 0.01 * np.abs(flat_held - flat(fresh)).max()

@@ -215,14 +215,18 @@ class ContactFinder:
         carried[at < 0] = -1
         return carried
 
-    def cells(self, radii: np.ndarray, alive: np.ndarray, p: np.ndarray | None = None,
-              p_next: np.ndarray | None = None) -> Cells:
+    def cells(self, radii: np.ndarray, alive: np.ndarray, p_next: np.ndarray | None = None) -> Cells:
         """The cells at the last ``springs`` call's state, for sphere radii ``radii``: the
         faces are those decided on the reference positions and radii, and the volumes are
         carried from the reference radii to ``radii`` by the Jacobian (each within the
-        reuse distance of its reference). With positions ``p`` (that state's) and
-        ``p_next``, the volumes are carried on to p_next to first order: a wall moves with
-        its pair's distance d, by (1 - c/d) Δd from one centre and c/d Δd from the other.
+        reuse distance of its reference). With positions ``p_next`` (n, 3), the volumes
+        are carried from the references to p_next to first order: a wall moves with its
+        pair's distance d, by (1 - c/d) Δd from one centre and c/d Δd from the other.
+        From the references, not from the state's positions: else the cells around a
+        bubble renewed once it has moved the reuse distance jump by that move when their
+        faces are decided again, and a cell thrown past volume.VOLUME_RTOL takes every
+        radius a Newton step (a settled 10,000-bubble foam: 50 Newton steps in 50 steps,
+        now 32). A wall's tilt and its cap's change are not carried (first order too).
         Needs a finder made ``with_geometry``."""
         n = len(self.r)
         if self._vis_pairs is None:
@@ -243,9 +247,10 @@ class ContactFinder:
         at_ref = dataclasses.replace(cached.cells)
         at_ref.volume = at_ref.volume + (at_ref.jacobian @ (radii ** 2 - self._vis_r ** 2)) * alive
         if p_next is not None:
-            # the geometry is the one they were made from (the same revision)
+            # the geometry is the one they were made from (the same revision), at the
+            # references (distances alone: their frame, the foam's own, will do)
             g = self._geometry
-            at_ref.volume = at_ref.volume + moved_volume(n, p, p_next, cached.i, cached.j, cached.on,
+            at_ref.volume = at_ref.volume + moved_volume(n, self._vis_p, p_next, cached.i, cached.j, cached.on,
                                                          g.area, g.h_i, g.d) * alive
         return at_ref
 

@@ -208,7 +208,7 @@ class FoamSolver:
                     self.finder.springs(state.p, alive, r)
                 return self.finder.cells(r, alive)
             return self.volumes.start(radii, cells_at, alive, state)
-        cells = self.finder.cells(radii, alive, state.p, p_next)
+        cells = self.finder.cells(radii, alive, p_next)
         return self.volumes.step(radii, cells, alive, self.model.params.dt, state)
 
     # -- the step --------------------------------------------------------------------
