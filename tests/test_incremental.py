@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from foamcli import build_model
-from foamcli.sim.contacts import REUSE_DISTANCE, ContactFinder
+from foamcli.sim.contacts import PATCH_SHARE, REUSE_DISTANCE, ContactFinder
 from foamcli.sim.solver import FoamSolver
 from foamcli.sim.model import initial_state
 from foamcli.sim.springs import SpringSet
@@ -393,3 +393,46 @@ def test_cells_are_carried_from_the_references(settling_foam):
     flat_held = flat(finder)
     flat_carried = flat_held + moved_volume(len(r), finder._vis_p, q, i[on], j[on], on, g.area, g.h_i, g.d)
     assert np.abs(flat_carried - flat(fresh)).max() < 0.01 * np.abs(flat_held - flat(fresh)).max()
+
+
+def test_cells_are_patched_where_a_few_walls_changed(settling_foam):
+    """Where a few bubbles crept past the reuse distance, ContactFinder.cells patches its
+    cells (walls/cells.patch_cells) instead of making them again: every field the same
+    bits as cells made whole with the enclosed cells' pressures held, and within a small
+    share of the volumes that a solve of the pressures gives; once half the cells have
+    changed, they are made whole again."""
+    r, frames = settling_foam
+    p, alive = frames[-1].copy(), np.ones(len(r), bool)
+    tau = REUSE_DISTANCE * r.min()
+    v0 = 4 / 3 * np.pi * r ** 3
+    finder = ContactFinder(r, with_geometry=True)
+    finder.springs(p, alive)
+    first = finder.cells(r, alive)
+    rng = np.random.default_rng(3)
+    patched = 0
+    for _ in range(6):
+        moved = rng.choice(len(r), 2, replace=False)
+        p[moved] += rng.normal(size=(2, 3)) * 1.2 * tau
+        keys = finder._vis_pairs
+        finder.springs(p, alive)
+        assert np.array_equal(finder._vis_pairs, keys)
+        held = finder._at_ref.cells.pressure
+        changed = finder._patched + np.count_nonzero(finder._touched)
+        got = finder.cells(r, alive)
+        i, j = finder._vis_source
+        overlapping = np.diff(finder._graph_of(finder._vis_pairs, i, j)[1]) > 0
+        if finder._patched == 0:                      # made whole again
+            assert changed > PATCH_SHARE * len(r)
+            break
+        patched += 1
+        whole = cells(finder._vis_r, alive, i, j, finder._geometry, overlapping, pressure=held)
+        for name in ("volume", "free_area", "pressure", "caps"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(whole, name))
+        for name in ("data", "indices", "indptr"):
+            np.testing.assert_array_equal(getattr(got.jacobian, name), getattr(whole.jacobian, name))
+        solved = cells(finder._vis_r, alive, i, j, finder._geometry, overlapping, pressure_start=held)
+        change = np.abs(solved.volume - first.volume).max()
+        assert change > 1e-5 * v0.min()
+        assert np.abs(got.volume - solved.volume).max() < 0.1 * change
+    assert patched >= 2
+    assert finder._patched == 0                       # half the cells changed: made whole

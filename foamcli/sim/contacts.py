@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 
 from ..walls.cellpass import moved_volume
-from ..walls.cells import Cells, FaceGeometry, cells
+from ..walls.cells import Cells, FaceGeometry, cells, patch_cells
 from ..walls.kernels import decide, no_hiders
 from ..walls.pairs import match_sorted, overlap_graph, pairs_around
 from .neighbours import NeighbourList
@@ -25,6 +25,8 @@ from .rigid import fit_rigid, frame_offsets
 from .springs import SpringSet
 
 REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
+PATCH_SHARE = 0.5            # cells patched, not made again, until this share of them changed ...
+PATCH_DRIFT = 10.0           # ... or a reference moved this x the reuse distance (see cells)
 
 
 @dataclasses.dataclass
@@ -61,6 +63,9 @@ class ContactFinder:
         self.visibility_evaluations = 0
         self._revision = 0           # counts changes of the references or the geometry
         self._at_ref = None          # _AtReference: the cells at the references
+        self._touched = None         # (n,) bool: cells whose faces changed since they were made (None: all)
+        self._patched = 0            # cells patched since they were last made whole ...
+        self._made_p = None          # ... and the references then
         self.frame = (np.eye(3), np.zeros(3))   # the foam's rigid motion: world = R body + t
         self._last_p = None          # the positions (and who was alive) at the last call
 
@@ -104,6 +109,7 @@ class ContactFinder:
             self._decide(p, self._vis_r, i, j, key, np.arange(len(i)), weight, geometry)
             self.visibility_evaluations += 1
             self._revision += 1
+            self._touched = None
         else:
             tau = REUSE_DISTANCE * float(self.r.min())
             dirty = np.sum((p - self._vis_p) ** 2, axis=1) > tau * tau
@@ -132,6 +138,7 @@ class ContactFinder:
                     self._hiders_of = key
                 new = ~found
                 self._revision += 1
+                self._touched = None                           # other pairs: cells made whole
                 gone = old_key[vanished]
                 for ends in (i[new], j[new], gone // n, gone % n):
                     dirty[ends] = True
@@ -146,6 +153,10 @@ class ContactFinder:
                     weight = weight.copy()                     # the spring set holds the old
                     self._decide(self._vis_p, self._vis_r, i, j, key, need, weight, geometry)
                     self.visibility_evaluations += 1
+                if self._touched is not None:
+                    self._touched[dirty] = True
+                    self._touched[i.take(need)] = True
+                    self._touched[j.take(need)] = True
         if self._springs_of is None or key is not self._vis_pairs:
             self._springs_of = SpringSet(r, i, j, weight)
         elif weight is not self._weights:               # the same pairs, some weights new
@@ -239,10 +250,18 @@ class ContactFinder:
             g = self._geometry
             faced = np.flatnonzero(g.area > 0.0)
             ends = i.take(faced), j.take(faced)
-            last = cached.cells.pressure if cached is not None else None
-            indptr = self._graph_of(self._vis_pairs, i, j)[1]
-            made = cells(self._vis_r, alive, i, j, g, overlapping=np.diff(indptr) > 0,
-                         pressure_start=last, on=faced, ends=ends)
+            overlapping = np.diff(self._graph_of(self._vis_pairs, i, j)[1]) > 0
+            if self._can_patch(cached, alive, faced):
+                made = patch_cells(cached.cells, self._vis_r, alive, g, self._touched,
+                                   overlapping, ends)
+                self._patched += int(np.count_nonzero(self._touched))
+            else:
+                last = cached.cells.pressure if cached is not None else None
+                self._at_ref = cached = None                   # the old can go first
+                made = cells(self._vis_r, alive, i, j, g, overlapping=overlapping,
+                             pressure_start=last, on=faced, ends=ends, keep_sums=True)
+                self._patched, self._made_p = 0, self._vis_p.copy()
+            self._touched = np.zeros(n, bool)
             cached = self._at_ref = _AtReference(self._revision, alive.copy(), made, faced, *ends)
         at_ref = dataclasses.replace(cached.cells)
         at_ref.volume = at_ref.volume + (at_ref.jacobian @ (radii ** 2 - self._vis_r ** 2)) * alive
@@ -253,6 +272,22 @@ class ContactFinder:
             at_ref.volume = at_ref.volume + moved_volume(n, self._vis_p, p_next, cached.i, cached.j, cached.on,
                                                          g.area, g.h_i, g.d) * alive
         return at_ref
+
+    def _can_patch(self, cached, alive, faced) -> bool:
+        """Whether the cells ``cached`` may be patched (walls/cells.patch_cells) rather than
+        made again: the same pairs, faces (``faced``) and bubbles, and since they were last
+        made whole, fewer than PATCH_SHARE of them changed and no reference moved
+        PATCH_DRIFT x the reuse distance. A patch holds the enclosed cells' pressures,
+        which a whole one solves for again: in a settled foam, where a few bubbles creep
+        past the reuse distance, most steps patch a few thousand faces instead of making
+        all again."""
+        if (cached is None or self._touched is None or not np.array_equal(cached.alive, alive)
+                or not np.array_equal(cached.on, faced)):
+            return False
+        if self._patched + np.count_nonzero(self._touched) > PATCH_SHARE * len(self.r):
+            return False
+        limit = PATCH_DRIFT * REUSE_DISTANCE * float(self.r.min())
+        return float(np.max(np.sum((self._vis_p - self._made_p) ** 2, axis=1))) <= limit * limit
 
     def wall_caps(self, radii: np.ndarray, alive: np.ndarray, i, j) -> np.ndarray:
         """The curved walls of pairs (i, j) (sorted, among the last ``springs`` call's),

@@ -50,11 +50,13 @@ def face_sums(n, i, j, on, area, h_i, d, omega_i, omega_j, edge_i, edge_j):
 
 @nb.njit(cache=True)
 def cap_pass(R, weight, rim_weight, P, i, j, on, area, h_i, d, lens, polar, quartic, curved,
-             near_coincident, max_bend, caps):
+             near_coincident, max_bend, caps, gains):
     """Each face's cap and the Jacobian's off-diagonal, for the faces on (i, j: their
     ends): writes each pair's curvature κ = P_i - P_j and the squared radius of the circle
-    its sphere passes through into caps (m, 2) (left 0 where not ``curved``); returns the
-    lens each cell gains (n,) and the faces' ∂V/∂w couplings F / 2d, (len(on),).
+    its sphere passes through into caps (m, 2) (left 0 where not ``curved``), and each
+    face's lens into gains (len(on),); returns the lens each cell gains (n,), Σ gains
+    over its faces as i less over those as j, and the faces' ∂V/∂w couplings F / 2d,
+    (len(on),).
 
     A cap through the circle where the two spheres cross (radius rho) has the lens
     ∫∫ (sqrt(1/κ² - r²) - sqrt(1/κ² - rho²)) dA ≈ κ (rho² A - ∫∫r²)/2 + κ³ (rho⁴ A - ∫∫r⁴)/8
@@ -78,6 +80,7 @@ def cap_pass(R, weight, rim_weight, P, i, j, on, area, h_i, d, lens, polar, quar
         a, b = i[t], j[t]
         # nearly coincident centres move their wall without bound (c = Δw / 2d): cap that
         off[t] = area[q] / (2.0 * max(d[q], near_coincident * (R[a] + R[b])))
+        gains[t] = 0.0
         if not curved:
             continue
         rho2 = max(R[a] * R[a] - h_i[q] * h_i[q], 0.0)
@@ -96,6 +99,7 @@ def cap_pass(R, weight, rim_weight, P, i, j, on, area, h_i, d, lens, polar, quar
         gain += area[q] * shift
         caps[q, 0] = kappa
         caps[q, 1] = rim2
+        gains[t] = gain
         # the lens goes to the cell of the higher pressure (the wall bulges out of it)
         gain_i[a] += gain
         gain_j[b] += gain
@@ -133,6 +137,31 @@ def symmetric_csr(n, a, b, value, diag):
         data[low[c]] = value[t]
         low[c] += 1
     return indptr, indices, data
+
+
+@nb.njit(cache=True)
+def csr_slots(indptr, a, b):
+    """Where symmetric_csr put the values of the pairs (a, b) of its matrix of row
+    pointers ``indptr``: each pair's (a, b) slot and (b, a) slot, (m,) each, and each
+    row's diagonal slot, (n,); so that a matrix of the same pattern is patched in place."""
+    n = len(indptr) - 1
+    low = np.empty(n, np.int64)
+    for r in range(n):
+        low[r] = indptr[r]
+    for t in range(len(a)):
+        low[b[t]] += 1
+    diagonal = low.copy()                    # after each row's lower part
+    up = low + 1
+    for r in range(n):
+        low[r] = indptr[r]
+    upper = np.empty(len(a), np.int64)
+    lower = np.empty(len(a), np.int64)
+    for t in range(len(a)):
+        upper[t] = up[a[t]]
+        up[a[t]] += 1
+        lower[t] = low[b[t]]
+        low[b[t]] += 1
+    return upper, lower, diagonal
 
 
 @nb.njit(cache=True)

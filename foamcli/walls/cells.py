@@ -21,6 +21,11 @@ face's own area (cellpass.cap_pass). Cells between the two are mixed by their fr
 Evolver's, radius 3.09 free radii, and its face middles within 0.3% of Evolver's
 (flat, they sat 7% short; tests/test_volume.py).
 
+Where only a few walls changed (a settled foam whose creeping bubbles pass the reuse
+distance), patch_cells makes again only the cells of those walls and their neighbours'
+lenses and Jacobian rows, the pressures held: the same bits as the whole pass with those
+pressures given.
+
 Derivatives, in the power weights w = R² (the walls depend on the differences of w only):
 
     ∂V_i/∂w_i = S_i / (2 R_i) + Σ_j F_ij / (2 d_ij)      ∂V_i/∂w_j = -F_ij / (2 d_ij)
@@ -31,6 +36,7 @@ own change is left out of it (they are a small part of a cell).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +44,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .cellcg import jacobi_cg
-from .cellpass import cap_pass, face_sums, pressure_faces, symmetric_csr
+from .cellpass import cap_pass, csr_slots, face_sums, pressure_faces, symmetric_csr
 from .disk import CHUNK, Boundary, _area_share, boundary, lens_volume, moments, solid_angle
 
 
@@ -193,6 +199,27 @@ def pressures(R, weight, i, j, area, total, edges, start=None) -> np.ndarray:
 
 
 @dataclass
+class CellSums:
+    """What cells() keeps of its pass to patch it (patch_cells): per cell (n,) ...
+    its face sums (cellpass.face_sums), its free weights and its lens; per face, in the
+    order of the faced pairs (``on``), its lens and Jacobian coupling, and where the
+    Jacobian's data holds each (cellpass.csr_slots)."""
+    has_face: np.ndarray     # bool
+    outside: np.ndarray      # bool: the centre beyond one of its faces
+    omega: np.ndarray        # Σ solid angles of its faces, sr
+    cones: np.ndarray        # Σ h A, m³
+    total: np.ndarray        # Σ A, m²
+    edges: np.ndarray        # Σ plateau_edges, m
+    weight: np.ndarray = None    # free_weight
+    rim: np.ndarray = None       # free_weight over RIM_SHARE
+    lens: np.ndarray = None      # the lens each cell gains, m³
+    on: np.ndarray = None        # the faced pairs (indices) ...
+    gains: np.ndarray = None     # ... each face's lens, m³
+    off: np.ndarray = None       # ... its coupling F / 2d
+    slots: tuple = None          # ... (upper, lower) slots and the rows' diagonal ones
+
+
+@dataclass
 class Cells:
     """The cells of n bubbles: volumes, free areas and the volume Jacobian in w = R²."""
     volume: np.ndarray       # (n,) m³
@@ -201,46 +228,140 @@ class Cells:
     pressure: np.ndarray     # (n,) 1/m, Δp / 4γ (pressures)
     caps: np.ndarray         # (m, 2) each pair's wall: curvature, > 0 bulging into j, 1/m,
                              # and the squared radius of the circle its sphere passes through, m²
+    sums: CellSums | None = None     # where made to be patched (cells(keep_sums=True))
 
 
 def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
           faces: FaceGeometry, overlapping: np.ndarray | None = None, curved: bool = True,
           pressure_start: np.ndarray | None = None, on: np.ndarray | None = None,
-          ends: tuple | None = None) -> Cells:
+          ends: tuple | None = None, pressure: np.ndarray | None = None,
+          keep_sums: bool = False) -> Cells:
     """The cells of bubbles with sphere radii ``radii`` (n,), from the FaceGeometry of
     every wall of theirs (pairs i, j). ``overlapping`` (n,) bool: bubbles that overlap
     some other (default: those with a pair); one with no face among them has its whole
     cell cut away. ``curved=False``: every wall flat. ``pressure_start``: where the
-    enclosed cells' pressures start from (pressures). ``on``: the pairs with a face
-    (indices, sorted), and ``ends``: their (i, j), where the caller has them."""
+    enclosed cells' pressures start from (pressures); ``pressure`` (n,): the enclosed
+    cells' pressures given, not solved for (a free cell's is still 1/R). ``on``: the
+    pairs with a face (indices, sorted), and ``ends``: their (i, j), where the caller
+    has them. ``keep_sums``: keep what patch_cells needs (Cells.sums)."""
     n = len(radii)
     R = np.asarray(radii, float)
     if overlapping is None:
         overlapping = np.zeros(n, bool)
         overlapping[i] = overlapping[j] = True
-    m = len(i)
     if on is None:
         on = np.flatnonzero(faces.area > 0.0)    # indices: cheaper to gather than a mask
     f = faces
     i_on, j_on = (i.take(on), j.take(on)) if ends is None else ends
-    has_face, outside, omega, cones, total, edges = face_sums(
-        n, i_on, j_on, on, f.area, f.h_i, f.d, f.omega_i, f.omega_j, f.edge_i, f.edge_j)
+    sums = CellSums(*face_sums(n, i_on, j_on, on, f.area, f.h_i, f.d, f.omega_i, f.omega_j,
+                               f.edge_i, f.edge_j))
+    free = _free(sums, R, overlapping, np.arange(n))
+    P = 1.0 / R
+    if curved and pressure is not None:
+        P = np.where(_enclosed(sums.weight, sums.total), pressure, P)
+    elif curved:
+        P = pressures(R, sums.weight, i_on, j_on, f.area.take(on), sums.total, sums.edges,
+                      pressure_start)
+    caps = np.zeros((len(i), 2))
+    # each face's cap and lens, and its coupling in the Jacobian
+    sums.on, sums.gains = on, np.empty(len(on))
+    sums.lens, sums.off = cap_pass(R, sums.weight, sums.rim, P, i_on, j_on, on, f.area, f.h_i,
+                                   f.d, f.lens, f.polar, f.quartic, curved, NEAR_COINCIDENT,
+                                   MAX_BEND, caps, sums.gains)
+    volume = _volume(sums, R, free, overlapping) * alive
+    jac = _jacobian(R, free, i_on, j_on, sums.off)
+    if keep_sums:
+        sums.slots = csr_slots(jac.indptr, i_on, j_on)
+    return Cells(volume, free, jac, P, caps, sums if keep_sums else None)
+
+
+def patch_cells(old: Cells, radii: np.ndarray, alive: np.ndarray, faces: FaceGeometry,
+                touched: np.ndarray, overlapping: np.ndarray, ends: tuple) -> Cells:
+    """The cells ``old`` (made with keep_sums) after the faces of some walls and some
+    radii changed, the faced pairs the same (old.sums.on; ``ends``: their (i, j)):
+    ``touched`` (n,) bool, the cells of those walls and radii. Their face sums, free
+    areas and weights are made again, their faces' caps, lenses and couplings, and the
+    volumes and the Jacobian's rows of every cell next to one, with the enclosed cells'
+    pressures held at old's (a free cell's 1/R): a few thousand faces instead of all,
+    the same bits as cells(..., pressure=old.pressure). old is used up: its caps are
+    patched in place."""
+    R = np.asarray(radii, float)
+    f = faces
+    i_on, j_on = ends
+    on = old.sums.on
+    s = dataclasses.replace(old.sums)
+    # each touched cell's faces, in their order (sums over a subsequence of the faces
+    # are the same bits as over all, for the cells whose every face is in it)
+    near = np.flatnonzero(touched.take(i_on) | touched.take(j_on))
+    i_near, j_near, on_near = i_on.take(near), j_on.take(near), on.take(near)
+    got = face_sums(len(R), i_near, j_near, on_near, f.area, f.h_i, f.d, f.omega_i, f.omega_j,
+                    f.edge_i, f.edge_j)
+    t = np.flatnonzero(touched)
+    for name, value in zip(("has_face", "outside", "omega", "cones", "total", "edges"), got):
+        field = getattr(s, name).copy()
+        field[t] = value[t]
+        setattr(s, name, field)
+    s.weight, s.rim = s.weight.copy(), s.rim.copy()
+    free = old.free_area.copy()
+    free[t] = _free(s, R, overlapping, t)
+    P = np.where(_enclosed(s.weight, s.total), old.pressure, 1.0 / R)
+    # the touched cells' faces' caps (those of the others keep their inputs) ...
+    gains = np.empty(len(near))
+    _, off = cap_pass(R, s.weight, s.rim, P, i_near, j_near, on_near, f.area, f.h_i, f.d,
+                      f.lens, f.polar, f.quartic, True, NEAR_COINCIDENT, MAX_BEND, old.caps, gains)
+    s.gains, s.off = s.gains.copy(), s.off.copy()
+    s.gains[near], s.off[near] = gains, off
+    # ... and the lens and the Jacobian's row of every cell with one of them
+    ring = touched.copy()
+    ring[i_near] = True
+    ring[j_near] = True
+    around = np.flatnonzero(ring.take(i_on) | ring.take(j_on))
+    i_around, j_around = i_on.take(around), j_on.take(around)
+    n = len(R)
+    g, o = s.gains.take(around), s.off.take(around)
+    r_ = np.flatnonzero(ring)
+    s.lens = s.lens.copy()
+    s.lens[r_] = (np.bincount(i_around, g, n) - np.bincount(j_around, g, n))[r_]
+    volume = old.volume.copy()
+    volume[r_] = (_volume(s, R, free, overlapping) * alive)[r_]
+    upper, lower, diagonal = s.slots
+    data = old.jacobian.data.copy()
+    data[upper.take(near)] = -off
+    data[lower.take(near)] = -off
+    diag = free / (2.0 * R) + np.bincount(i_around, o, n) + np.bincount(j_around, o, n)
+    data[diagonal.take(r_)] = diag.take(r_)
+    jac = sp.csr_matrix((data, old.jacobian.indices, old.jacobian.indptr), shape=(n, n))
+    return Cells(volume, free, jac, P, old.caps, s)
+
+
+def _enclosed(weight, total):
+    """The cells whose pressure comes from their edges (pressures' unknowns), (n,) bool."""
+    return (weight < 1.0) & (total > 0.0)
+
+
+def _free(sums: CellSums, R, overlapping, at) -> np.ndarray:
+    """The free areas of cells ``at`` (indices), m²; sets their weights into sums."""
+    R = R[at]
     # the centre is inside the cell when it is on its own side of every face
-    free = R ** 2 * (4.0 * np.pi * ~outside - omega)
-    cut_away = overlapping & ~has_face            # every wall hidden: no cell at all
+    free = R ** 2 * (4.0 * np.pi * ~sums.outside[at] - sums.omega[at])
+    cut_away = overlapping[at] & ~sums.has_face[at]       # every wall hidden: no cell at all
     free = np.where(cut_away, 0.0, np.clip(free, 0.0, 4.0 * np.pi * R ** 2))
     share = free / (4.0 * np.pi * R ** 2)
-    weight = free_weight(share)
-    P = 1.0 / R
-    if curved:
-        P = pressures(R, weight, i_on, j_on, f.area.take(on), total, edges, pressure_start)
-    caps = np.zeros((m, 2))
-    # each face's cap and lens, and its coupling in the Jacobian
-    lens, off = cap_pass(R, weight, free_weight(share, RIM_SHARE), P, i_on, j_on, on, f.area,
-                         f.h_i, f.d, f.lens, f.polar, f.quartic, curved, NEAR_COINCIDENT,
-                         MAX_BEND, caps)
-    volume = np.where(cut_away, 0.0, (R * free + cones) / 3.0 + lens) * alive
+    if sums.weight is None:
+        sums.weight, sums.rim = np.empty(len(sums.total)), np.empty(len(sums.total))
+    sums.weight[at] = free_weight(share)
+    sums.rim[at] = free_weight(share, RIM_SHARE)
+    return free
+
+
+def _volume(sums: CellSums, R, free, overlapping) -> np.ndarray:
+    cut_away = overlapping & ~sums.has_face
+    return np.where(cut_away, 0.0, (R * free + sums.cones) / 3.0 + sums.lens)
+
+
+def _jacobian(R, free, i_on, j_on, off) -> sp.csr_matrix:
+    """∂V/∂w: the faces' couplings ``off`` off the diagonal, the free areas on it."""
+    n = len(R)
     diag = free / (2.0 * R) + np.bincount(i_on, off, n) + np.bincount(j_on, off, n)
     indptr, indices, data = symmetric_csr(n, i_on, j_on, -off, diag)
-    jac = sp.csr_matrix((data, indices, indptr), shape=(n, n))
-    return Cells(volume, free, jac, P, caps)
+    return sp.csr_matrix((data, indices, indptr), shape=(n, n))
