@@ -145,7 +145,7 @@ def csr_slots(indptr, a, b):
     pointers ``indptr``: each pair's (a, b) slot and (b, a) slot, (m,) each, and each
     row's diagonal slot, (n,); so that a matrix of the same pattern is patched in place."""
     n = len(indptr) - 1
-    low = np.empty(n, np.int64)
+    low = np.empty(n, np.int32)              # int32, as symmetric_csr's indptr
     for r in range(n):
         low[r] = indptr[r]
     for t in range(len(a)):
@@ -154,8 +154,8 @@ def csr_slots(indptr, a, b):
     up = low + 1
     for r in range(n):
         low[r] = indptr[r]
-    upper = np.empty(len(a), np.int64)
-    lower = np.empty(len(a), np.int64)
+    upper = np.empty(len(a), np.int32)
+    lower = np.empty(len(a), np.int32)
     for t in range(len(a)):
         upper[t] = up[a[t]]
         up[a[t]] += 1
