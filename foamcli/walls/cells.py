@@ -277,8 +277,8 @@ def cells(radii: np.ndarray, alive: np.ndarray, i: np.ndarray, j: np.ndarray,
 
 def patch_cells(old: Cells, radii: np.ndarray, alive: np.ndarray, faces: FaceGeometry,
                 touched: np.ndarray, overlapping: np.ndarray, ends: tuple) -> Cells:
-    """The cells ``old`` (made with keep_sums) after the faces of some walls and some
-    radii changed, the faced pairs the same (old.sums.on; ``ends``: their (i, j)):
+    """The cells ``old`` (made with keep_sums, walls curved: the finder's) after the faces
+    of some walls and some radii changed, the faced pairs the same (old.sums.on; ``ends``: their (i, j)):
     ``touched`` (n,) bool, the cells of those walls and radii. Their face sums, free
     areas and weights are made again, their faces' caps, lenses and couplings, and the
     volumes and the Jacobian's rows of every cell next to one, with the enclosed cells'
