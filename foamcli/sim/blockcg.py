@@ -113,7 +113,9 @@ def _cg(i, j, coef, diag, inv, b, x, r, rtol, max_iter, scratch, parts):
     partial = np.zeros((parts, 3))
     p = np.empty(n)
     q = np.empty(n)
-    for part in nb.prange(parts):
+    # the start's sums share by share, as the loop's, but on one thread: once a solve, and
+    # each parallel loop is a function of its own to compile (~0.6 s of a first run)
+    for part in range(parts):
         rz, rr, bb = 0.0, 0.0, 0.0
         for t in range(part * n // parts, (part + 1) * n // parts):
             z = inv[t] * r[t]

@@ -112,9 +112,9 @@ def search_shares(p, r, skin, alive, rows=None, expect=None) -> SearchShares:
 @nb.njit(cache=True, inline="always")
 def _sort_row(out, at, w, tmp):
     """out[at:at + w] sorted (distinct values): by rank, a branch-free count the compiler
-    vectorises, up to RANK_SORT_MAX values (tmp: scratch of that many); numpy's sort above."""
+    vectorises, up to RANK_SORT_MAX values (tmp: scratch of that many); a heap sort above."""
     if w > RANK_SORT_MAX:
-        out[at:at + w].sort()
+        _heap_sort(out, at, w)
         return
     for t in range(w):
         tmp[t] = out[at + t]
@@ -124,6 +124,31 @@ def _sort_row(out, at, w, tmp):
         for u in range(w):
             rank += tmp[u] < v
         out[at + rank] = v
+
+
+@nb.njit(cache=True)
+def _heap_sort(out, at, w):
+    """out[at:at + w] sorted in place (the rare long rows: a big bubble among small ones).
+    Written out, not numpy's sort: that compiles numba's quicksort, ~2.5 s of a machine's
+    first run."""
+    for start in range(w // 2 - 1, -1, -1):
+        _sift_down(out, at, start, w)
+    for end in range(w - 1, 0, -1):
+        out[at], out[at + end] = out[at + end], out[at]
+        _sift_down(out, at, 0, end)
+
+
+@nb.njit(cache=True, inline="always")
+def _sift_down(out, at, root, end):
+    """The heap out[at:at + end] with its root's value moved down to its place."""
+    while 2 * root + 1 < end:
+        child = 2 * root + 1
+        if child + 1 < end and out[at + child] < out[at + child + 1]:
+            child += 1
+        if out[at + root] >= out[at + child]:
+            return
+        out[at + root], out[at + child] = out[at + child], out[at + root]
+        root = child
 
 
 @nb.njit(cache=True, inline="always")
@@ -170,7 +195,7 @@ def _search(p, r, skin, rows, lo, side, rmax, pad, nx, ny, first, cz, ids, at_p,
             z0 = math.floor((p[a, 2] - box - lo[2]) / side)
             z1 = math.floor((p[a, 2] + box - lo[2]) / side)
             pax, pay, paz, ra = p[a, 0], p[a, 1], p[a, 2], r[a]
-            found = 0
+            found = np.int64(0)     # not the literal 0: _heap_sort would compile for that too
             for x in range(x0, x1 + 1):
                 for y in range(y0, y1 + 1):
                     c = x * ny + y

@@ -219,7 +219,7 @@ def _hidden_again(p, r, i, j, c, rho, slack, nx, ny, nz, ux, uy, uz, vx, vy, vz,
     (HIDERS,), -1 padded, hide it still: one whose half-plane misses the disk (then it
     alone is kept in ``hide``), or all of them together. gx, gy, S, ids, yx, yy: scratch."""
     scale = r[i] + r[j]
-    w = 0
+    w = np.int64(0)                    # not the literal 0: _meets would compile for that too
     for h in range(len(hide)):
         k = hide[h]
         if k < 0:
