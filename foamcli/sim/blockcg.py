@@ -114,7 +114,7 @@ def _cg(i, j, coef, diag, inv, b, x, r, rtol, max_iter, scratch, parts):
     p = np.empty(n)
     q = np.empty(n)
     # the start's sums share by share, as the loop's, but on one thread: once a solve, and
-    # each parallel loop is a function of its own to compile (~0.6 s of a first run)
+    # each parallel loop is one more function for numba to compile
     for part in range(parts):
         rz, rr, bb = 0.0, 0.0, 0.0
         for t in range(part * n // parts, (part + 1) * n // parts):
