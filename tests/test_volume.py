@@ -334,6 +334,35 @@ def test_volume_jacobian_matches_finite_differences():
     assert np.count_nonzero(J - np.diag(np.diag(J))) > 2 * len(r)   # neighbours couple
 
 
+def test_a_nearly_enclosed_cell_follows_its_own_radius_as_the_jacobian_says():
+    """A small cell nearly enclosed by larger ones (its sphere 2.2x its free radius, 0.7%
+    of it free: the bench's 10,000-bubble foam's cell 9318 and the 38 bubbles around it,
+    tests/references/nearly-enclosed-cell.npz) has its caps in the ramp between passing
+    through the spheres' circle and through the face's own (cells.RIM_SHARE). Its curved
+    volume's change with its own weight w = R² (fresh cells at R(1 ± ε)) is within 25% of
+    the Jacobian's, which leaves the caps' own change out (1.15x here). With the ramp
+    over 1% of a sphere free it was 4x: the volumes carried by the Jacobian drifted from
+    the truth, and a settled foam took a Newton step of every radius in every step."""
+    data = np.load(os.path.join(ROOT, "tests", "references", "nearly-enclosed-cell.npz"))
+    p, R, r = data["p"], data["sphere_radii"], data["free_radii"]
+    alive = np.ones(len(r), bool)
+
+    def cells_at(radii):
+        finder = ContactFinder(r, with_geometry=True)
+        finder.springs(p, alive, radii)
+        return finder.cells(radii, alive)
+    base = cells_at(R)
+    assert 0.002 < base.free_area[0] / (4 * np.pi * R[0] ** 2) < 0.02   # nearly enclosed
+    assert R[0] > 2 * r[0]
+    for eps in (1e-5, 1e-4):
+        up, down = R.copy(), R.copy()
+        up[0] *= 1 + eps
+        down[0] *= 1 - eps
+        exact = cells_at(up).volume[0] - cells_at(down).volume[0]
+        predicted = (base.jacobian @ (up ** 2 - down ** 2))[0]
+        assert 0.9 < exact / predicted < 1.25, (eps, exact / predicted)
+
+
 # --- against Surface Evolver -------------------------------------------------------------
 def settled(text, steps=1500):
     tr = simulate(scene(text), every=steps // 10)

@@ -50,7 +50,10 @@ from .disk import CHUNK, Boundary, _area_share, boundary, lens_volume, moments, 
 
 NEAR_COINCIDENT = 1e-3      # x (R_i + R_j): below this distance a wall's derivative is capped
 FREE_SHARE = 0.1            # a cell's pressure is its sphere's from this share of free sphere on
-RIM_SHARE = 0.01            # its walls' caps pass through the spheres' circle from this share on
+RIM_SHARE = 0.05            # its walls' caps pass through the spheres' circle from this share on
+# (a ramp down to the face's own circle at 0: over 1% it was so steep that a nearly
+# enclosed cell's volume changed 4x as fast with its radius as the Jacobian says, and a
+# settled foam took a Newton step every step; tests/test_volume.py)
 DIRECT_PRESSURES = 2000     # up to this many enclosed cells, their pressures by a direct solve
 PRESSURE_RTOL = 1e-9       # the enclosed cells' pressures (CG from the last ones: a cell at rest keeps its own)
 MAX_BEND = 0.7              # no cap but a Laplace one bends more than κ x (its circles' radius)
