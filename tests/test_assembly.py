@@ -21,7 +21,8 @@ def formula_system(solver, state):
     radii = solver.radii(state)
     i, j, w = solver.finder.springs(state.p, alive, radii)
     springs = Springs(state.p, radii, i, j, w)
-    K = springs.stiffness_blocks(prm.stiffness, clamped=prm.jacobian == "clamped")
+    K = springs.stiffness_blocks(prm.stiffness, clamped=prm.jacobian == "clamped",
+                                 stiffening=solver.finder.stiffening)
     deg = degrees(i, j, n)
     lap = laplacian_weights(i, j, deg)
     A = np.zeros((n, 3, n, 3))
@@ -74,6 +75,8 @@ def test_compiled_system_is_the_models_equations(case):
     if "exact" in case:                 # compressed springs: the transverse term is negative
         i, j = solver.pairs
         assert np.any(np.linalg.norm(state.p[j] - state.p[i], axis=1) < solver._rest(i, j, solver.radii(state)))
+    if "walls" in case:                 # squeezed springs: their stiffening is in the blocks
+        assert solver.finder.stiffening is not None and np.count_nonzero(solver.finder.stiffening)
     if "frame" in case:
         assert len(solver.active_anchors(solver.model.alive_at(state.t), state.t)[0]) > 0
     scale = np.abs(A_ref).max()

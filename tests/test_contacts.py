@@ -394,7 +394,12 @@ def test_grown_foam_comes_to_rest():
     """A switched spring has no equilibrium at its switch: under the visible-wall test alone
     a random foam kept ~800 spring changes per 25 steps forever. With springs that fade
     with their faces it comes to rest: nothing moves, no spring changes, and the finder
-    stops deciding walls again (every decision is reused: the fast step of a settled foam)."""
+    stops deciding walls again (every decision is reused: the fast step of a settled foam).
+
+    Not every grown foam does (README, known gaps): of this scene's seeds 1-9, three still
+    moved at step 1,000, before and after the squeeze stiffening (sim/springs.py), not
+    the same three. This one's largest move fell below 1e-7 radii a step near step 500
+    before it, near step 810 since (1.2e-8 at 950)."""
     model = build_model(scene("""
         simulation: {gravity: false, stiffness: 50, damping: {viscous: 0.5, laplacian: 0.5},
                      volume: free-radius}
@@ -404,12 +409,12 @@ def test_grown_foam_comes_to_rest():
     from foamcli.sim.model import initial_state
     state, solver = initial_state(model), FoamSolver(model)
     sets, moves = [], []
-    for step in range(850):
+    for step in range(1000):
         before = state.p
         state = solver.step(state)
-        if step == 800:
+        if step == 950:
             evaluations = solver.finder.visibility_evaluations
-        if step >= 800:
+        if step >= 950:
             sets.append(set(zip(*(a.tolist() for a in solver.pairs))))
             moves.append(np.max(np.linalg.norm(state.p - before, axis=1) / model.radii))
     changes = sum(len(a ^ b) for a, b in zip(sets, sets[1:]))

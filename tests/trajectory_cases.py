@@ -1,7 +1,13 @@
 """Scenes whose trajectories are kept as references (tests/references/trajectories.npz,
 made by tools/make_references.py): a Bubble Show, a foam relaxing, bubbles arriving, and
 a foam falling under the default gravity, all with the thesis's spheres (volume:
-free-radius), whose trajectories stayed the same through volume preservation."""
+free-radius), whose trajectories stayed the same through volume preservation.
+
+Made again when the implicit step took in the squeeze weight's change with length
+(sim/springs.py, ``stiffening``): the two random foams start deeply overlapped, so their
+first relaxation runs on squeezed springs, and it took another path (bubbles up to 6 cm
+from the old records at the first record, steps 10 and 40; the foams' extents agree to
+1%). The Bubble Show and the arrivals moved by < 3e-9 m."""
 import os
 
 from foamcli import load_scene, load_scene_text, simulate

@@ -4,9 +4,10 @@ one over the matrix's rows (system.py places them, solver.py asks for them).
 Per spring (i, j), i < j, of weight w and rest length L at distance l along n (5.2-5.4):
 
     f_i = -f_j = w k_s (l - L) n                                   (5.4, its sign fixed)
-    K_ij = a I + b n nᵀ,  a = w k_s (1 - L/l), b = w k_s L/l       (5.16; clamped: a >= 0)
+    K_ij = a I + b n nᵀ,  a = w k_s (1 - L/l), b = (w L/l + σ) k_s  (5.16; clamped: a >= 0)
     A_ij = A_ji = -h² K_ij - h c_lap / sqrt(|O_i||O_j|) I          (5.14-5.15)
 
+(σ: the squeeze weight's own change with length, springs.SpringSet; 0 where unsqueezed)
 and per bubble the diagonal block A_ii = (m + h c_i + h² k_frame - h c_lap Σ_j w_ij) I
 - Σ_j A_ij and the spring force Σ_j ±f_ij. The spring pass keeps each A_ij (six numbers:
 it is symmetric) and f_ij, and writes A_ij into its two places in the BSR data where the
@@ -84,14 +85,15 @@ def _spring(p, a, b, rest):
 
 
 @nb.njit(cache=True, parallel=True)
-def spring_pass(p, i, j, weight, rest, k_s, clamped, h, c_lap, lap, blocks, at_ij, at_ji, data,
-                coef, force, parts):
+def spring_pass(p, i, j, weight, rest, k_s, clamped, h, c_lap, lap, stiffening, blocks, at_ij,
+                at_ji, data, coef, force, parts):
     """Each spring's force f_ij into force (m, 3) and, with ``blocks``, its block A_ij's
     six numbers (a symmetric block: xx, xy, xz, yy, yz, zz) into coef (m, 6) and, where
     data has rows (the BSR matrix, (n + 2m, 3, 3)), the block into it at at_ij and at_ji;
-    lap (m,): the normalised Laplacian's weights."""
+    lap (m,): the normalised Laplacian's weights; stiffening (m,) or empty (none): σ."""
     m = len(i)
     bsr = len(data) > 0
+    squeezed = len(stiffening) > 0
     parts = max(1, min(m, parts))
     for part in nb.prange(parts):
         for s in range(part * m // parts, (part + 1) * m // parts):
@@ -104,7 +106,10 @@ def spring_pass(p, i, j, weight, rest, k_s, clamped, h, c_lap, lap, blocks, at_i
             transverse = 1.0 - rest[s] / length
             if clamped:
                 transverse = max(transverse, 0.0)
-            scale = -h * h * (kw * (1.0 - transverse))          # -h² b
+            along = kw * (1.0 - transverse)
+            if squeezed:
+                along += k_s * stiffening[s]
+            scale = -h * h * along                                # -h² b
             iso = h * c_lap * lap[s] + h * h * (kw * transverse)  # h c_lap w + h² a
             u = (ux, uy, uz)
             at = 0

@@ -68,6 +68,7 @@ class ContactFinder:
         self._made_p = None          # ... and the references then
         self.frame = (np.eye(3), np.zeros(3))   # the foam's rigid motion: world = R body + t
         self._last_p = None          # the positions (and who was alive) at the last call
+        self.stiffening = None       # the last springs' squeeze stiffening (SpringSet.at)
 
     def find(self, p: np.ndarray, alive: np.ndarray):
         """The spring pairs (i, j), i < j, under this finder's rule (weights > 0)."""
@@ -76,7 +77,8 @@ class ContactFinder:
 
     def springs(self, p: np.ndarray, alive: np.ndarray, radii: np.ndarray | None = None):
         """The spring pairs (i, j), i < j, and their weights (m,) in (0, 1] (face_weights),
-        for sphere radii ``radii`` (default: the finder's own).
+        for sphere radii ``radii`` (default: the finder's own); the squeezed springs'
+        stiffening is left in ``stiffening`` (SpringSet.at).
 
         Walls rule, incrementally. Walls are decided on reference positions and radii: each
         bubble's when it was last looked at, renewed once it has moved, or its radius has
@@ -91,6 +93,7 @@ class ContactFinder:
         (pairs and weights depend on distances alone).
         """
         r = self.r if radii is None else np.asarray(radii, dtype=float)
+        self.stiffening = None
         p = self._body(p, alive)
         pairs = self.neighbours.overlapping(p, alive, r)
         i, j = pairs
@@ -166,7 +169,9 @@ class ContactFinder:
         self._vis_pairs, self._weights, self._geometry = key, weight, geometry
         if self.rule == "overlap":          # the walls were decided for the cells alone
             return i, j, np.ones(len(i))
-        return self._springs_of.at(p)              # lengths alone: the foam's own frame will do
+        springs = self._springs_of.at(p)           # lengths alone: the foam's own frame will do
+        self.stiffening = self._springs_of.stiffening
+        return springs
 
     def _body(self, p: np.ndarray, alive: np.ndarray) -> np.ndarray:
         """Positions p (n, 3) in the foam's own frame: p less its rigid motion.

@@ -64,27 +64,31 @@ class Springs:
         f = (k_s * self.weight * (self.length - self.rest))[:, None] * self.n
         return scatter(self.i, f, n_bubbles) - scatter(self.j, f, n_bubbles)
 
-    def stiffness_blocks(self, k_s: float, clamped: bool) -> np.ndarray:
-        """K_ij = w k_s [n nᵀ + (1 - L/l)(I - n nᵀ)] = ∂f_i/∂p_j (5.16), (m, 3, 3).
+    def stiffness_blocks(self, k_s: float, clamped: bool, stiffening=None) -> np.ndarray:
+        """K_ij = w k_s [n nᵀ + (1 - L/l)(I - n nᵀ)] + σ k_s n nᵀ = ∂f_i/∂p_j (5.16), (m, 3, 3).
 
-        The weight is held fixed within a step, as the contact set is.
+        The face weight is held fixed within a step, as the contact set is; the squeeze
+        weight's change with length is σ (m,) (springs.SpringSet; None: 0).
 
         ``clamped`` drops the negative transverse term of compressed springs (Choi & Ko
         2002), so every K_ij is positive semi-definite and the system matrix definite.
         """
-        iso, along = self.stiffness_parts(k_s, clamped)
+        iso, along = self.stiffness_parts(k_s, clamped, stiffening)
         K = along[:, None, None] * (self.n[:, :, None] * self.n[:, None, :])
         K.reshape(-1, 9)[:, ::4] += iso[:, None]
         return K
 
-    def stiffness_parts(self, k_s: float, clamped: bool):
+    def stiffness_parts(self, k_s: float, clamped: bool, stiffening=None):
         """(a, b), (m,) each, with K_ij = a I + b n nᵀ (the same K as stiffness_blocks):
-        a = w k_s (1 - L/l), b = w k_s L/l."""
+        a = w k_s (1 - L/l), b = (w L/l + σ) k_s."""
         transverse = 1.0 - self.rest / self.length
         if clamped:
             transverse = np.maximum(transverse, 0.0)
         kw = k_s * self.weight
-        return kw * transverse, kw * (1.0 - transverse)
+        along = kw * (1.0 - transverse)
+        if stiffening is not None:
+            along = along + k_s * stiffening
+        return kw * transverse, along
 
 
 def degrees(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:

@@ -163,7 +163,8 @@ class FoamSolver:
         # in one compiled pass (assembly.py)
         own = m.masses + h * damp + h * h * k_frame - h * prm.c_lap * terms.lap_sum
         A, diag, f = self.assembler.system(state.p, i, j, w, self._rest(i, j, radii), prm.stiffness,
-                                           self.clamped, h, prm.c_lap, terms.lap, own, matrix)
+                                           self.clamped, h, prm.c_lap, terms.lap, own, matrix,
+                                           self.finder.stiffening)
         f = self._external(state, alive, radii, f)
         self.matrix_builds += 1
         rhs = m.masses[:, None] * state.v + h * f

@@ -28,6 +28,15 @@ class SpringSet:
     to 1 at l = (1 - SQUEEZE) L. It depends on the pair alone and only pushes (keeping
     stretched overlaps would pull the foam in and collapse it), and a spring on a real
     face (w_face = 1) is unchanged.
+
+    The squeeze weight changes with the length, so ∂f/∂p has a term the weight held
+    fixed leaves out: k_s (l - L) ∂w/∂l n nᵀ = k_s (1 - w_face) 6 x² (1 - x) n nᵀ, x the
+    squeeze (l = (1 - SQUEEZE x) L). It stiffens the pair along its axis (>= 0, so the
+    system stays definite), by up to 1.5x the spring's own k_s w at x = 1/2. Left out of
+    the implicit step it acts explicitly: a light bubble held by squeezes alone (no face)
+    then hops to and fro every step (h² k_s / m ~ 80 for r = 0.02 at the defaults) and a
+    foam with one never settles. ``at`` leaves these numbers in ``stiffening`` (per
+    spring, x k_s; None while nothing is squeezed) for the assembler.
     """
 
     def __init__(self, r, i, j, face):
@@ -39,6 +48,7 @@ class SpringSet:
         self._faces = None           # the springs on a face (face > 0), their pairs
         self._faces_only = None      # (i, j, weights) while nothing is squeezed
         self._extra = None           # squeezed pairs with no face, and the springs with them
+        self.stiffening = None       # the last ``at``'s squeeze stiffening (m,), x k_s
 
     def with_faces(self, face, changed):
         """This set with new face weights ``face`` where ``changed`` (indices; None: any):
@@ -63,7 +73,7 @@ class SpringSet:
             order = np.argsort(slack, kind="stable")
             new._near_soft, new._near_slack = near[order], slack[order]
             new._near_p, new._near_r, new._near_margin = q, qr, self._near_margin
-        new._faces = new._faces_only = new._extra = None
+        new._faces = new._faces_only = new._extra = new.stiffening = None
         if changed is not None and self._faces is not None and np.array_equal(
                 face[changed] > 0.0, self.face[changed] > 0.0):
             # no face came or went: the same springs, so the same pair arrays (the solver's
@@ -120,6 +130,7 @@ class SpringSet:
             f = self._faces = np.flatnonzero(self.face > 0.0)
             self._face_pairs = (self.i[f], self.j[f])
         if len(on) == 0:                     # the common case: nothing squeezed
+            self.stiffening = None
             if self._faces_only is None:
                 self._faces_only = (*self._face_pairs, self.face[self._faces])
             return self._faces_only
@@ -136,7 +147,10 @@ class SpringSet:
             self._extra, self._idx, self._pairs = extra, idx, pairs
         weight = self.face[self._idx]
         at = np.searchsorted(self._idx, q)
-        weight[at] = 1.0 - (1.0 - weight[at]) * (1.0 - x * x * (3.0 - 2.0 * x))
+        soft = 1.0 - weight[at]
+        weight[at] = 1.0 - soft * (1.0 - x * x * (3.0 - 2.0 * x))
+        self.stiffening = np.zeros(len(weight))
+        self.stiffening[at] = soft * 6.0 * x * x * (1.0 - x)      # k_s (l - L) ∂w/∂l / k_s
         return self._pairs[0], self._pairs[1], weight
 
 

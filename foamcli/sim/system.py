@@ -67,11 +67,12 @@ class BlockAssembler:
         return self._layout
 
     def system(self, p, i, j, weight, rest, k_s: float, clamped: bool, h: float, c_lap: float,
-               lap, scalar, matrix: bool = True):
+               lap, scalar, matrix: bool = True, stiffening=None):
         """(A, diag, f): the matrix, its diagonal blocks (n, 3, 3) and the spring forces
         (n, 3), N, for springs (i, j) (sorted) at positions p (n, 3) with weights, rest
         lengths and normalised Laplacian weights ``lap`` (m,); scalar (n,): the diagonal's
-        own m + h c_i + h² k_frame - h c_lap Σ_j w_ij (assembly.py). A is the BSR matrix
+        own m + h c_i + h² k_frame - h c_lap Σ_j w_ij; stiffening (m,) or None: the
+        squeezed springs' σ (assembly.py). A is the BSR matrix
         (3n x 3n), or with ``matrix=False`` only its symmetric form (blockcg.py: what the
         compiled CG reads; no BSR blocks written, a third of the bytes); either is reused:
         the next call overwrites it."""
@@ -87,7 +88,8 @@ class BlockAssembler:
         data = lay.matrix.data if matrix else np.empty((0, 3, 3))
         symmetric = lay.symmetric
         assembly.spring_pass(p, i, j, weight, rest, float(k_s), bool(clamped), float(h),
-                             float(c_lap), lap, True, lay.at_ij, lay.at_ji, data, symmetric.coef,
+                             float(c_lap), lap, np.empty(0) if stiffening is None else stiffening,
+                             True, lay.at_ij, lay.at_ji, data, symmetric.coef,
                              lay.force, assembly.parts())
         assembly.row_pass(lay.indptr, lay.indices, lay.spring, lay.force, True, symmetric.coef,
                           data, lay.at_diag, scalar, f, diag, assembly.parts())
@@ -107,7 +109,7 @@ class BlockAssembler:
         lay = self._ensure_layout(n, i, j)
         f, none = np.empty((n, 3)), np.empty((0, 3, 3))
         empty = np.empty(0)
-        assembly.spring_pass(p, i, j, weight, rest, float(k_s), False, 0.0, 0.0, empty, False,
+        assembly.spring_pass(p, i, j, weight, rest, float(k_s), False, 0.0, 0.0, empty, empty, False,
                              lay.at_ij, lay.at_ji, none, np.empty((0, 6)), lay.force,
                              assembly.parts())
         assembly.row_pass(lay.indptr, lay.indices, lay.spring, lay.force, False, np.empty((0, 6)),
