@@ -30,7 +30,10 @@ FRAMES = 40
 
 
 def _pngs(folder) -> dict:
-    return {f: (folder / f).read_bytes() for f in sorted(os.listdir(folder)) if f.endswith(".png")}
+    """The finished frames under their final names (a frame being written is a hidden
+    .NAME.part-PID.png, renamed when whole: reading one raced its rename)."""
+    return {f: (folder / f).read_bytes() for f in sorted(os.listdir(folder))
+            if f.endswith(".png") and ".part-" not in f}
 
 
 @pytest.fixture(scope="module")
