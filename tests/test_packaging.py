@@ -102,4 +102,9 @@ def test_doctor_says_how_the_kernels_run():
     assert any(ln.strip().startswith("ok numba") for ln in lines), res.stdout
     kernels = [ln for ln in lines if "kernels on" in ln]
     assert len(kernels) == 1 and "(OpenMP)" in kernels[0], res.stdout
-    assert os.path.basename(foamcli.numba_cache_dir()) in kernels[0]
+    # foamcli's own folder (numba_cache_dir, set on import), or the one the suite was
+    # started with: the doctor's process inherits either
+    want = os.environ["NUMBA_CACHE_DIR"]
+    assert want in kernels[0], res.stdout
+    if want != foamcli.numba_cache_dir():
+        assert os.path.basename(foamcli.numba_cache_dir()) not in kernels[0]
