@@ -49,6 +49,17 @@ def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is an interrupt, or came of one: a signal that lands while numba
+    loads a cached kernel raises its KeyboardInterrupt inside numba's C code, which hands
+    back a SystemError caused by it (seen once in a SIGTERM test of a PNG render)."""
+    while exc is not None:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def _run(fn, *args, **kwargs):
     """Run a command body; turn foamsim's errors into a message and an exit code."""
     signal.signal(signal.SIGTERM, _raise_interrupt)   # clean up temporary files on kill TERM too
@@ -57,7 +68,9 @@ def _run(fn, *args, **kwargs):
     except FoamError as exc:
         click.echo(str(exc), err=True)
         sys.exit(exc.exit_code)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:
+        if not _interrupted(exc):
+            raise
         click.echo("foamsim: interrupted; no partial output was left under a final name", err=True)
         sys.exit(EXIT_INTERRUPTED)
     except MemoryError:

@@ -422,6 +422,34 @@ def test_interrupted_png_render_resumes_byte_identical(reference_frames, tmp_pat
         assert got == want
 
 
+def test_an_interrupt_inside_compiled_code_is_an_interrupt(capsys):
+    """A signal that lands while numba loads a cached kernel raises its KeyboardInterrupt
+    inside numba, which hands back a SystemError caused by it (a SIGTERM test above once
+    ended with exit 1 and that traceback): still exit 130 and the interrupt's message. A
+    SystemError of any other cause is not taken for one."""
+    from foamcli import cli
+
+    def interrupted_in_numba():
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("CPUDispatcher(...) returned a result with an exception set") from exc
+
+    def broken():
+        raise SystemError("something else")
+
+    kept = signal.getsignal(signal.SIGTERM)               # _run sets its own: put it back
+    try:
+        with pytest.raises(SystemExit) as stop:
+            cli._run(interrupted_in_numba)
+        assert stop.value.code == 130
+        assert "interrupted" in capsys.readouterr().err
+        with pytest.raises(SystemError, match="something else"):
+            cli._run(broken)
+    finally:
+        signal.signal(signal.SIGTERM, kept)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=lambda s: s.name)
 def test_interrupted_mp4_render_leaves_no_final_file(tmp_path, sig):
     scene = tmp_path / "long.yaml"
