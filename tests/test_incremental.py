@@ -257,6 +257,57 @@ def test_a_foam_moved_as_a_whole_decides_no_wall_again(settling_foam):
     assert finder.visibility_evaluations == decided + 1
 
 
+def test_a_bubble_falling_away_does_not_move_the_foam_s_frame(settling_foam):
+    """A bubble that fell away from the foam falls on its own, faster than the foam. A
+    least-squares fit of the motion over every bubble was dragged by it (by 1/n of its
+    extra fall), so every bubble of the foam seemed to move off its reference and every
+    wall was decided again in each step (the bench's 10,000-bubble foam under
+    free-radius). The fit leaves it out (rigid.fit_foam_motion): nothing is decided again."""
+    r, frames = settling_foam
+    p = frames[-1]
+    lone = p[np.argmin(p[:, 1])] - [0.0, 1.0, 0.0]          # a metre below: touching none
+    pos, radii = np.vstack([p, lone]), np.append(r, r.min())
+    alive = np.ones(len(radii), bool)
+    finder = ContactFinder(radii)
+    i0, j0, w0 = finder.springs(pos, alive)
+    decided = finder.visibility_evaluations
+    for k in range(1, 11):
+        moved = pos + [0.0, -1e-3 * k, 0.0]                 # the foam falls ...
+        moved[-1, 1] -= 2e-3 * k                            # ... the lone bubble 3x as fast
+        i, j, w = finder.springs(moved, alive)
+        np.testing.assert_array_equal(i, i0)
+        np.testing.assert_array_equal(j, j0)
+        np.testing.assert_allclose(w, w0, rtol=0, atol=1e-12)
+    assert finder.visibility_evaluations == decided
+    np.testing.assert_allclose(finder.frame[1], [0.0, -1e-2, 0.0], atol=1e-12)
+
+
+def test_the_foam_s_motion_leaves_out_the_bubbles_far_off_it():
+    """rigid.fit_foam_motion: a known turn and shift of 2,000 bubbles (with noise), five
+    of them moved far on their own: recovered as from the rest alone, while the plain fit
+    is dragged; its residuals kernel is numpy's; a foam at rest gives no motion."""
+    from foamcli.sim.rigid import fit_foam_motion, fit_rigid, residuals
+    rng = np.random.default_rng(3)
+    before = rng.uniform(-0.5, 0.5, (2000, 3)) + [4.0, 1.0, -2.0]
+    angle = 0.4
+    turn = np.array([[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]])
+    now = before @ turn.T + [0.5, -3.0, 0.25] + rng.normal(0, 1e-6, before.shape)
+    far = [7, 300, 1200, 1500, 1999]
+    now[far] += rng.normal(0, 0.2, (len(far), 3))
+    rest = np.setdiff1d(np.arange(len(before)), far)
+    want = fit_rigid(before[rest], now[rest])
+    got = fit_foam_motion(before, now)
+    for a, b in zip(got, want):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-14)
+    assert np.abs(fit_rigid(before, now)[0] - turn).max() > 1e-4       # the plain fit is dragged
+    t, cb, cn = got
+    np.testing.assert_allclose(residuals(before, now, t, cb, cn),
+                               np.sum((now - cn - (before - cb) @ t.T) ** 2, axis=1), rtol=1e-9, atol=1e-24)
+    still = fit_foam_motion(before, before)
+    np.testing.assert_allclose(still[0], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(still[2] - still[1], 0.0, atol=1e-12)
+
+
 def test_sorted_keys_are_matched_as_searchsorted_matches_them():
     """walls/kernels.match_sorted (the finder's one-pass match of its old and new pairs)
     against numpy's searchsorted, on random sorted keys with some kept, some new, some

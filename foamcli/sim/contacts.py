@@ -21,7 +21,7 @@ from ..walls.cells import Cells, FaceGeometry, cells, patch_cells
 from ..walls.kernels import decide, no_hiders
 from ..walls.pairs import match_sorted, overlap_graph, pairs_around
 from .neighbours import NeighbourList
-from .rigid import fit_rigid, frame_offsets
+from .rigid import fit_foam_motion, frame_offsets
 from .springs import SpringSet
 
 REUSE_DISTANCE = 1e-4        # visibility is re-decided once a bubble moved this x min radius
@@ -177,7 +177,7 @@ class ContactFinder:
         """Positions p (n, 3) in the foam's own frame: p less its rigid motion.
 
         The motion since the last call is fitted (Kabsch's least squares over the bubbles
-        alive in both) and added to the frame's, where that carries the references at least
+        alive in both, again without those it leaves far off: rigid.fit_foam_motion) and added to the frame's, where that carries the references at least
         twice as near the bubbles as the frame so far, for the median bubble: a foam that
         falls or turns moves its frame with it, exactly; a cluster at rest that a few
         bubbles fly into keeps its frame (a fit to those few would move every other bubble
@@ -193,7 +193,7 @@ class ContactFinder:
             before, now, ref = last[0], p, self._vis_p
         else:
             before, now, ref = last[0][both], p[both], self._vis_p[both]
-        turn, c_before, c_now = fit_rigid(before, now)       # now - c_now ≈ turn (before - c_before)
+        turn, c_before, c_now = fit_foam_motion(before, now)  # now - c_now ≈ turn (before - c_before)
         rotation, shift = self.frame
         moved = (turn @ rotation, turn @ (shift - c_before) + c_now)
         # each bubble's squared distance from its reference in either frame
