@@ -117,3 +117,27 @@ def test_the_bench_warms_every_kernel_before_it_times_a_row():
                          cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[-1] == "omp"
+
+
+def test_a_bubble_alone_is_left_out_of_the_foam_s_calm():
+    """The bench's calm is judged inside the foam (bench/timing.py): a bubble touching
+    none (fallen away: here placed a metre below, and larger than the foam's, so that it
+    falls faster than the foam) falls on its own at its own speed for ever, and a foam
+    with one was never judged settled. It is left out and counted."""
+    from foamcli.bench.timing import SETTLED_FOR, Stepper
+    model = build_model(load_scene_text("""
+        foam: [{count: 30, radius: [0.02, 0.05], seed: 11}]
+        bubbles: [{position: [0, -1, 0], radius: 0.06}]
+    """, "lone"))
+    lone = 0                                       # the scene's bubbles come before its foams'
+    assert model.radii[lone] == 0.06 and model.n == 31
+    stepper = Stepper(model)
+    y0 = stepper.state.p[lone, 1]
+    for _ in range(2000):
+        stepper.step()
+        if stepper.calm >= SETTLED_FOR:
+            break
+    assert stepper.calm >= SETTLED_FOR and stepper.alone == 1
+    i, j = stepper.solver.pairs
+    assert lone not in set(i.tolist()) | set(j.tolist())               # it touches none
+    assert stepper.state.p[lone, 1] - y0 < -0.05                        # and it fell on

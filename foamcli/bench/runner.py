@@ -94,8 +94,9 @@ def _rate(stats) -> str:
 
 def _settle(r) -> str:
     s = r["settle"]
+    alone = s.get("alone", 0)
     return (f"{'' if s['settled'] else 'not '}settled after {s['steps']:,} steps, "
-            f"{_fmt(s['seconds'], 3)} s")
+            f"{_fmt(s['seconds'], 3)} s" + (f" ({alone:,} fallen away)" if alone else ""))
 
 
 def timing_table(t) -> str:

@@ -20,7 +20,9 @@ measured from scratch in every run, nothing cached:
 
 "Settled" is judged inside the foam: each step's moves less the foam's best rigid motion
 (it falls and may turn as a whole), in radii: the median below CALM_MOVE and the largest
-below CREEP_MOVE, for SETTLED_FOR steps in a row.
+below CREEP_MOVE, for SETTLED_FOR steps in a row. A bubble with no spring (touching none:
+it fell away from the foam and falls on its own, at its own speed) is no part of the
+foam and is left out of the judgement; the row says how many were (``alone``).
 """
 from __future__ import annotations
 
@@ -97,7 +99,8 @@ def step_stats(seconds) -> dict:
 
 
 def is_calm(before: np.ndarray, now: np.ndarray, radii: np.ndarray) -> bool:
-    """One step's moves, less the foam's rigid motion, within CALM_MOVE / CREEP_MOVE radii."""
+    """One step's moves, less the foam's rigid motion, within CALM_MOVE / CREEP_MOVE radii
+    (the rows: the bubbles judged)."""
     moves = internal_moves(before, now) / radii
     return bool(np.median(moves) < CALM_MOVE and moves.max() < CREEP_MOVE)
 
@@ -109,15 +112,21 @@ class Stepper:
         self.model, self.solver = model, FoamSolver(model)
         self.state = initial_state(model)
         self.calm = 0                        # calm steps in a row
+        self.alone = 0                       # bubbles left out of the last judgement
 
     def step(self) -> float:
         before = self.state.p
         t = time.perf_counter()
         self.state = self.solver.step(self.state)
         took = time.perf_counter() - t
-        alive = self.state.alive
-        self.calm = self.calm + 1 if is_calm(before[alive], self.state.p[alive],
-                                             self.model.radii[alive]) else 0
+        judged = self.state.alive.copy()
+        i, j = self.solver.pairs
+        in_foam = judged & (np.bincount(i, minlength=len(judged)) + np.bincount(j, minlength=len(judged)) > 0)
+        if np.count_nonzero(in_foam) >= 3:   # a foam (not one bubble, or a few apart)
+            self.alone = int(np.count_nonzero(judged) - np.count_nonzero(in_foam))
+            judged = in_foam
+        self.calm = self.calm + 1 if is_calm(before[judged], self.state.p[judged],
+                                             self.model.radii[judged]) else 0
         return took
 
 
@@ -198,7 +207,7 @@ def time_phases(model, quick: bool, n: int) -> tuple[dict, Stepper]:
         taken += 1
     settled = stepper.calm >= SETTLED_FOR
     out["settle"] = {"steps": moving_steps + taken, "seconds": float(sum(moving) + time.perf_counter() - t0),
-                     "settled": settled}
+                     "settled": settled, "alone": stepper.alone}
     if settled:
         out["settled"] = step_stats([stepper.step() for _ in range(QUICK_SETTLED_STEPS if quick
                                                                    else SETTLED_STEPS)])
@@ -317,4 +326,4 @@ def run_timing(quick: bool, ctx=None, echo=None, sizes=None) -> dict:
                              + ", smaller foams 2 min"),
             "settled_when": (f"for {SETTLED_FOR} steps in a row, each step's moves less the "
                              f"foam's rigid motion: median < {CALM_MOVE:g} radii, largest < "
-                             f"{CREEP_MOVE:g} radii")}
+                             f"{CREEP_MOVE:g} radii; bubbles touching none, fallen away, left out")}
