@@ -177,8 +177,9 @@ class ContactFinder:
         """Positions p (n, 3) in the foam's own frame: p less its rigid motion.
 
         The motion since the last call is fitted (Kabsch's least squares over the bubbles
-        alive in both, again without those it leaves far off: rigid.fit_foam_motion) and added to the frame's, where that carries the references at least
-        twice as near the bubbles as the frame so far, for the median bubble: a foam that
+        alive in both, again without those it leaves far off: rigid.fit_foam_motion) and
+        added to the frame's, where that carries the references at least twice as near
+        the bubbles as the frame so far, for the median bubble: a foam that
         falls or turns moves its frame with it, exactly; a cluster at rest that a few
         bubbles fly into keeps its frame (a fit to those few would move every other bubble
         off its reference). Fitting each step's motion, not the references (of different
