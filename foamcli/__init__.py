@@ -13,19 +13,24 @@ import sys as _sys
 COMPILED = ("sim", "walls")     # the subpackages whose modules hold numba kernels
 
 
-def numba_cache_dir(package: str = _os.path.dirname(__file__)) -> str:
-    """Where the compiled kernels are cached: a folder named for the sources of every
-    module of COMPILED. numba keys a cached kernel by its own file alone, so a kernel
-    that calls into another file (walls/kernels.py into measure.py and region.py) would
-    run its old machine code after that file changed (an upgrade, a pull); a new folder
-    for any change of those sources compiles everything again instead."""
+def sources_digest(package: str = _os.path.dirname(__file__)) -> str:
+    """sha1 of the sources of every module of COMPILED (hex)."""
     digest = _hashlib.sha1()
     for sub in COMPILED:
         folder = _os.path.join(package, sub)
         for name in sorted(f for f in _os.listdir(folder) if f.endswith(".py")):
             with open(_os.path.join(folder, name), "rb") as fh:
                 digest.update(f"{sub}/{name}\0".encode() + fh.read() + b"\0")
-    name = "numba-" + digest.hexdigest()[:16]
+    return digest.hexdigest()
+
+
+def numba_cache_dir(package: str = _os.path.dirname(__file__)) -> str:
+    """Where the compiled kernels are cached: a folder named for the sources of every
+    module of COMPILED. numba keys a cached kernel by its own file alone, so a kernel
+    that calls into another file (walls/kernels.py into measure.py and region.py) would
+    run its old machine code after that file changed (an upgrade, a pull); a new folder
+    for any change of those sources compiles everything again instead."""
+    name = "numba-" + sources_digest(package)[:16]
     if _os.access(package, _os.W_OK):
         return _os.path.join(package, "__pycache__", name)
     # an install this user may not write to: the user's own cache

@@ -12,7 +12,8 @@ PACKAGE = os.path.join(ROOT, "foamcli")
 # module prefix -> foamcli modules it may import (besides its own package)
 ALLOWED = {
     "foamcli.walls": {"foamcli.parallel"},
-    "foamcli.sim": {"foamcli.walls", "foamcli.parallel", "foamcli.errors", "foamcli.atomic"},
+    "foamcli.sim": {"foamcli.walls", "foamcli.parallel", "foamcli.errors", "foamcli.atomic",
+                    "foamcli.sources_digest"},
     "foamcli.scene": {"foamcli.errors", "foamcli.limits", "foamcli.timeline", "foamcli.sim.formations"},
     "foamcli.render": {"foamcli.errors", "foamcli.resources"},
     "foamcli.encode": {"foamcli.errors", "foamcli.atomic"},

@@ -12,6 +12,7 @@ import numpy as np
 from .forces import rest_length
 from .formations import formation_normals
 from .foam import grow_foam, inflate
+from .precompile import ensure as ensure_compiled
 
 AIR_DENSITY = 1.2          # kg/m³ at room temperature
 FILM_DENSITY = 1000.0      # kg/m³, soapy water
@@ -121,6 +122,7 @@ def params_from_scene(sim: dict) -> Params:
 
 def build_model(scene) -> Model:
     """Expand a validated scene (``Scene`` or its ``data`` dict) into a Model."""
+    ensure_compiled()        # a machine's first run: the kernels compiled on every core
     data = scene.data if hasattr(scene, "data") else scene
     sim = data["simulation"]
     params = params_from_scene(sim)

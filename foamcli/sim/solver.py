@@ -18,6 +18,7 @@ from .forces import Springs, anchor_forces, damping_forces, degrees, laplacian_w
 from .integrators import integrator
 from .linear import PastSolutions, linear_solver
 from .model import Model, State
+from .precompile import ensure as ensure_compiled
 from .system import BlockAssembler
 from .volume import VolumeSolver
 
@@ -53,6 +54,7 @@ class FoamSolver:
     """
 
     def __init__(self, model: Model):
+        ensure_compiled()        # a machine's first run: the kernels compiled on every core
         self.model = model
         prm = model.params
         if prm.jacobian not in JACOBIANS:

@@ -1,0 +1,142 @@
+"""A machine's first run compiles the kernels on both cores (foamcli/sim/precompile.py):
+kernel_types.py lists every kernel a step compiles, with the argument types a run gives
+it, and a fresh cache ends up holding them all, with nothing compiled twice or late."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# In a fresh interpreter: the first model built compiles every kernel (part here, part in
+# a helper process); the bench's warm-up after it must compile nothing more, and the
+# kernels' types in this process are then those of kernel_types.py.
+FIRST_RUN = """
+import json, time
+from numba.core.event import install_recorder
+from foamcli.sim import precompile
+t = time.perf_counter()
+precompile.ensure()
+ensure_s = time.perf_counter() - t
+with install_recorder("numba:compile") as rec:
+    from foamcli.bench.timing import warm_kernels
+    warm_kernels()
+late = sorted({ev.data["dispatcher"].py_func.__name__ for _, ev in rec.buffer if ev.is_start})
+used = {name: [precompile.type_text(a) for a in sig]
+        for name, d in precompile.dispatchers().items() for sig in d.signatures}
+print(json.dumps({"late": late, "used": used, "ensure_s": ensure_s,
+                  "marker": os.path.exists(precompile.marker_path())}))
+""".replace("import json, time", "import json, os, time")
+
+
+def _run(code, cache, **env):
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=ROOT, timeout=600,
+                          env={**os.environ, "NUMBA_CACHE_DIR": str(cache),
+                               "FOAMSIM_PRECOMPILE": "2", **env})
+
+
+def test_a_first_run_compiles_every_kernel_before_it_needs_one(tmp_path):
+    out = _run(FIRST_RUN, tmp_path / "cache")
+    assert out.returncode == 0, out.stderr
+    first = json.loads(out.stdout.splitlines()[-1])
+    assert first["late"] == [], "compiled after the precompile (missing from kernel_types.py?)"
+    from foamcli.sim.kernel_types import KERNELS
+    listed = {name: text for _, _, name, text in KERNELS}
+    # every kernel a run calls is listed; a callee compiled into a caller that was loaded
+    # from the cache has no types of its own in this process
+    from foamcli.sim import precompile
+    found = precompile.dispatchers()
+    called = set().union(*(precompile.callees(found[n], found) for n in first["used"]))
+    assert set(first["used"]) <= set(listed), "kernel_types.py is stale: tools/kernel_types.py"
+    assert set(listed) - set(first["used"]) <= called, "listed, but no run calls it"
+    for name, types in first["used"].items():
+        assert "(" + ", ".join(types) + ",)" == listed[name], name      # signature_text
+    assert first["marker"]
+    # the same cache again: the marker says it is complete, and the kernels load from it
+    again = json.loads(_run(FIRST_RUN, tmp_path / "cache").stdout.splitlines()[-1])
+    assert again["late"] == [] and again["ensure_s"] < 0.1
+
+
+def test_the_listed_types_read_back_as_a_run_gives_them():
+    """type_text is numba's own signature syntax: parsed back, the same types."""
+    import numpy as np
+    from numba import typeof
+    from numba.core import sigutils
+    from foamcli.sim.precompile import type_text
+    values = (np.zeros((2, 3)), np.zeros(4, np.int32), np.zeros(2, bool), np.zeros((1, 2, 3)),
+              np.zeros(3, np.uint32), 3, 2.5, True)
+    types = tuple(typeof(v) for v in values)
+    text = "(" + ", ".join(type_text(t) for t in types) + ",)"
+    assert sigutils.normalize_signature(text)[0] == types
+    with pytest.raises(ValueError):
+        type_text(typeof(np.zeros((3, 3))[:, 0]))          # not C-contiguous
+
+
+def test_kernels_that_call_one_another_share_a_group_and_a_process():
+    """A kernel's callees (through its inlined helpers) are compiled in its own process:
+    elsewhere they would be compiled twice. Each kernel is in exactly one part."""
+    from foamcli.sim import precompile
+    from foamcli.sim.kernel_types import KERNELS
+    found = precompile.dispatchers()
+    group = {name: g for g, _, name, _ in KERNELS}
+    calls = {name: precompile.callees(found[name], found) for name in group}
+    assert calls["foamcli.walls.kernels.decide_faces"] >= {"foamcli.walls.region._prune",
+                                                          "foamcli.walls.measure._lens"}
+    for name, called in calls.items():
+        for other in called:
+            assert group[other] == group[name], (name, other)
+    parts = precompile.partition(2)
+    assert sorted(sum(parts, [])) == sorted(group)
+    for part in parts:
+        assert {group[n] for n in part}.isdisjoint({group[n] for p in parts if p is not part for n in p})
+    assert precompile.partition(2) == parts                # every process deals the same
+
+
+def test_a_stale_list_leaves_the_work_to_numba(monkeypatch, tmp_path):
+    """A kernel kernel_types names that the code no longer has: the part reports it (no
+    marker is then written), and nothing is raised."""
+    from foamcli.sim import kernel_types, precompile
+    monkeypatch.setattr(kernel_types, "KERNELS", ((0, 1.0, "foamcli.sim.grid._gone", "(int64,)"),))
+    assert precompile.compile_part(0, 1) is False
+
+
+def test_an_interrupted_first_run_leaves_no_helper_behind(tmp_path):
+    cache = str(tmp_path / "cache")
+    proc = subprocess.Popen([sys.executable, "-c", "from foamcli.sim.precompile import ensure; ensure()"],
+                            cwd=ROOT, env={**os.environ, "NUMBA_CACHE_DIR": cache, "FOAMSIM_PRECOMPILE": "2"},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not _helpers(cache) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _helpers(cache), "no helper started"
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    proc.wait(timeout=60)
+    assert "KeyboardInterrupt" in proc.stderr.read()
+    time.sleep(0.5)
+    assert _helpers(cache) == []
+    from foamcli.sim.precompile import marker_path
+    assert not os.path.exists(marker_path().replace(os.path.dirname(marker_path()), cache))
+
+
+def _helpers(cache: str) -> list[int]:
+    """Live helper processes (precompile.HELPER) started for this cache folder."""
+    out = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                cmd = fh.read()
+            with open(f"/proc/{pid}/environ", "rb") as fh:
+                env = fh.read()
+            with open(f"/proc/{pid}/stat") as fh:
+                zombie = fh.read().rsplit(")", 1)[1].split()[0] == "Z"
+        except OSError:
+            continue
+        if b"import compile_part" in cmd and f"NUMBA_CACHE_DIR={cache}\0".encode() in env and not zombie:
+            out.append(int(pid))
+    return out
