@@ -100,6 +100,33 @@ def test_springs_with_new_radii_keep_their_scan_and_equal_fresh_ones(settling_fo
     assert carried > 10 and squeezed > 10
 
 
+def test_a_bubble_in_no_pair_does_not_make_the_squeeze_scan_again(settling_foam):
+    """A bubble that fell away from the foam touches none, and falls past it on its own
+    (the bench's settled free-radius foam has one): its moves change no pair's slack, so
+    the spring set keeps its scan for squeezed pairs (SpringSet._near) however far it
+    falls, and hands out what a fresh set does. Moves of the foam's own bubbles still
+    count: past half the margin, it scans again."""
+    r, frames = settling_foam
+    p = np.vstack([frames[-1], [[0.0, -5.0, 0.0]]])           # one more bubble, far below
+    r = np.append(r, r.max())
+    finder = ContactFinder(r)
+    finder.springs(p, np.ones(len(r), bool))
+    springs = finder._springs_of
+    assert len(springs.i) and not np.any(springs.i == len(r) - 1) and not np.any(springs.j == len(r) - 1)
+    springs.at(p)
+    scan = springs._near_p
+    q = p.copy()
+    for _ in range(20):
+        q[-1, 1] -= 10 * r.max()                              # falls 10 radii a step
+        got = springs.at(q)
+        assert springs._near_p is scan
+        for a, b in zip(got, SpringSet(r, springs.i, springs.j, springs.face).at(q)):
+            np.testing.assert_array_equal(a, b)
+    q[0] += springs.margin                                    # a bubble of the foam moves
+    springs.at(q)
+    assert springs._near_p is not scan
+
+
 def test_cells_kept_at_the_references_are_not_changed_by_their_use(settling_foam):
     """ContactFinder.cells keeps the cells at its references while no wall is decided
     again: asked for other radii and positions in between, it gives the same cells again,

@@ -120,6 +120,10 @@ class ContactFinder:
                 dirty |= np.abs(r - self._vis_r) > tau
             old_key, old_weight = self._vis_pairs, self._weights
             if key is old_key or np.array_equal(key, old_key):
+                # the same pairs in new arrays (the neighbour list relisted a bubble: one
+                # fallen away from the foam, in every step): the old key is kept, and
+                # with it the spring set, its squeeze scan and the system's layout
+                key = old_key
                 weight, new = old_weight, np.zeros(len(key), bool)
             else:
                 at, vanished = match_sorted(old_key, key)      # both sorted: one pass

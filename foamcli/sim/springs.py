@@ -45,6 +45,7 @@ class SpringSet:
         self.soft = np.flatnonzero(face < 1.0)                 # where squeezing can add
         self.margin = OVERLAP_MARGIN * float(r.min())
         self._near_p = None
+        self._paired = None          # (n,) bool: the bubbles in a pair (_near, made there)
         self._faces = None           # the springs on a face (face > 0), their pairs
         self._faces_only = None      # (i, j, weights) while nothing is squeezed
         self._extra = None           # squeezed pairs with no face, and the springs with them
@@ -57,6 +58,7 @@ class SpringSet:
         new = SpringSet.__new__(SpringSet)
         new.i, new.j, new.face, new.margin = self.i, self.j, face, self.margin
         new.radii = self.radii
+        new._paired = self._paired
         soft = face < 1.0
         new.soft = np.flatnonzero(soft)
         new._near_p = None
@@ -104,11 +106,18 @@ class SpringSet:
         of it), and of those only the ones whose slack then was under twice that drift. A
         pair's slack (length - rest) falls by at most twice the farthest move plus twice
         the largest change of a radius (a rest length changes by at most as much as the
-        radii: |∂L/∂R| <= 1, (5.2))."""
+        radii: |∂L/∂R| <= 1, (5.2)), of the bubbles in a pair: one in none (fallen away
+        from the foam, falling on its own past it) moves no pair's slack, and must not
+        make every step scan again."""
         drift = np.inf
         if self._near_p is not None:
-            drift = (np.sqrt(np.max(np.sum((p - self._near_p) ** 2, axis=1), initial=0.0))
-                     + np.max(np.abs(self.radii - self._near_r), initial=0.0))
+            if self._paired is None:
+                self._paired = np.zeros(len(p), bool)
+                self._paired[self.i] = True
+                self._paired[self.j] = True
+            moved = np.where(self._paired, np.sum((p - self._near_p) ** 2, axis=1), 0.0)
+            grown = np.where(self._paired, np.abs(self.radii - self._near_r), 0.0)
+            drift = np.sqrt(np.max(moved, initial=0.0)) + np.max(grown, initial=0.0)
         if self._near_p is None or drift > 0.5 * self._near_margin:
             s, slack = _slack_below(p, self.radii, self.i, self.j, self.soft, self.margin)
             order = np.argsort(slack, kind="stable")
