@@ -107,7 +107,11 @@ def test_a_stale_list_leaves_the_work_to_numba(monkeypatch, tmp_path):
 
 def test_an_interrupted_first_run_leaves_no_helper_behind(tmp_path):
     cache = str(tmp_path / "cache")
-    proc = subprocess.Popen([sys.executable, "-c", "from foamcli.sim.precompile import ensure; ensure()"],
+    # SIGINT's own handler, set here: a suite started in the background inherits SIGINT
+    # ignored, and Python then leaves it so
+    code = ("import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+            "from foamcli.sim.precompile import ensure; ensure()")
+    proc = subprocess.Popen([sys.executable, "-c", code],
                             cwd=ROOT, env={**os.environ, "NUMBA_CACHE_DIR": cache, "FOAMSIM_PRECOMPILE": "2"},
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
