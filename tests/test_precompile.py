@@ -119,8 +119,17 @@ def test_an_interrupted_first_run_leaves_no_helper_behind(tmp_path):
         time.sleep(0.2)
     assert _helpers(cache), "no helper started"
     time.sleep(2.0)
-    proc.send_signal(signal.SIGINT)
-    proc.wait(timeout=60)
+    # an interrupt that lands in a ctypes callback (llvmlite's object-cache notice) is
+    # printed as "Exception ignored" and the compile goes on, as in any Python program:
+    # send it again until one stops the run (the fresh-clone CI once hit this)
+    deadline = time.monotonic() + 60
+    while proc.poll() is None and time.monotonic() < deadline:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            pass
+    assert proc.returncode not in (None, 0), "the first run was not interrupted"
     assert "KeyboardInterrupt" in proc.stderr.read()
     time.sleep(0.5)
     assert _helpers(cache) == []
