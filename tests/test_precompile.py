@@ -137,6 +137,39 @@ def test_an_interrupted_first_run_leaves_no_helper_behind(tmp_path):
     assert not os.path.exists(marker_path().replace(os.path.dirname(marker_path()), cache))
 
 
+# a first run that says how many kernels it compiled itself
+COUNTED_RUN = """
+from numba.core.event import install_recorder
+from foamcli.sim import precompile
+with install_recorder("numba:compile") as rec:
+    precompile.ensure()
+print(sum(1 for _, ev in rec.buffer if ev.is_start))
+"""
+
+
+def test_first_runs_started_together_take_turns(tmp_path):
+    """Two first runs on one fresh cache folder (a farm's local workers): one compiles,
+    with its helper, while the other waits for its marker and then compiles nothing."""
+    cache = str(tmp_path / "cache")
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache, "FOAMSIM_PRECOMPILE": "2"}
+    runs = [subprocess.Popen([sys.executable, "-c", COUNTED_RUN], cwd=ROOT, env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for _ in range(2)]
+    most = 0
+    deadline = time.monotonic() + 600
+    while any(run.poll() is None for run in runs) and time.monotonic() < deadline:
+        most = max(most, len(_helpers(cache)))
+        time.sleep(0.1)
+    outs = [run.communicate(timeout=60) for run in runs]
+    for run, (_, err) in zip(runs, outs):
+        assert run.returncode == 0, err
+    compiled = sorted(int(out.split()[-1]) for out, _ in outs)
+    assert compiled[0] == 0 and compiled[1] > 0, compiled
+    assert most == 1, f"{most} helpers at once"
+    from foamcli.sim.precompile import marker_path
+    assert os.path.exists(marker_path().replace(os.path.dirname(marker_path()), cache))
+
+
 def _helpers(cache: str) -> list[int]:
     """Live helper processes (precompile.HELPER) started for this cache folder."""
     out = []

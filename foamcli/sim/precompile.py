@@ -10,11 +10,14 @@ real run; tests/test_precompile.py checks it against one).
 The results do not change: the same kernels are compiled for the same types, only where.
 
 A kernel that calls another (not inlined) is compiled with it, in one group, so that no
-two processes compile the same code. Anything that goes wrong here leaves the work to
-numba's own first calls, as before: slower, never different.
+two processes compile the same code, and first runs started together on one cache folder
+take turns (a lock file beside the marker): the later ones find the marker and compile
+nothing. Anything that goes wrong here leaves the work to numba's own first calls, as
+before: slower, never different.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib
 import inspect
@@ -22,10 +25,12 @@ import os
 import pkgutil
 import subprocess
 import sys
+import time
 
 MAX_PROCESSES = 3          # beyond three, decide_faces and its callees (a third of it all) set the time
 HELPER_START_S = 2.5       # a helper's import of numpy, numba and foamcli, before it compiles
-WAIT_S = 900               # a helper that has not finished by then is left to numba's first calls
+WAIT_S = 900               # a helper (or another first run) not finished by then is left to numba's first calls
+LOCK_POLL_S = 0.2          # how often a first run waiting on another looks again
 HELPER = ("import sys; from foamcli.sim.precompile import compile_part; "
           "sys.exit(0 if compile_part(int(sys.argv[1]), int(sys.argv[2])) else 1)")
 
@@ -53,6 +58,47 @@ def ensure() -> None:
     marker = marker_path()
     if parts < 2 or marker is None or os.path.exists(marker):
         return                                    # one core: numba's first calls do the same
+    with _first_run_lock(marker) as held:
+        if held and os.path.exists(marker):      # another first run compiled them meanwhile
+            return
+        _compile_all(parts, marker)
+
+
+@contextlib.contextmanager
+def _first_run_lock(marker: str):
+    """One first run at a time for a cache folder (a farm's local workers, ``make -j``):
+    the others wait here for its marker instead of compiling the same kernels beside it.
+    Yields whether the lock is held (not where the folder is read-only, or the wait ran
+    past WAIT_S: then this process compiles without it). The kernel frees a lock whose
+    holder dies, so an interrupted first run leaves the next one to compile."""
+    try:
+        import fcntl
+        os.makedirs(os.path.dirname(marker), exist_ok=True)
+        fh = open(marker + ".lock", "a")
+    except (ImportError, OSError):
+        yield False
+        return
+    with fh:
+        deadline = time.monotonic() + WAIT_S
+        while True:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                held = True
+                break
+            except BlockingIOError:               # another first run holds it
+                if time.monotonic() > deadline:
+                    held = False
+                    break
+                time.sleep(LOCK_POLL_S)
+            except OSError:                       # a file system without locks
+                held = False
+                break
+        yield held                                # closing the file frees the lock
+
+
+def _compile_all(parts: int, marker: str) -> None:
+    """This process's part of the kernels and ``parts - 1`` helpers' theirs; the marker
+    written once every part has compiled."""
     helpers = [subprocess.Popen([sys.executable, "-c", HELPER, str(k), str(parts)],
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
