@@ -60,11 +60,13 @@ def test_timing_rows_measure_moving_settling_and_settled_foams(report):
         assert r["draw"]["steps_per_s"] > 0 and r["sim_and_draw"]["steps_per_s"] > 0
     assert rows[-1]["thesis_gpu_cg_on"] == 6          # the thesis's own figure for 120 bubbles
     # what keeping the air costs (issue 17): the same foam under free-radius, timed alike
+    # both grown again and stepped side by side
     cost = rows[-1]["volume_cost"]
-    free = cost["free_radius"]
-    assert free["moving"]["steps"] == rows[-1]["moving"]["steps"]
-    assert cost["moving_ratio"] == pytest.approx(rows[-1]["moving"]["mean_s"] / free["moving"]["mean_s"])
-    assert ("settled_ratio" in cost) == ("settled" in rows[-1] and "settled" in free)
+    mine, free = cost["preserve"], cost["free_radius"]
+    assert free["moving"]["steps"] == mine["moving"]["steps"] == rows[-1]["moving"]["steps"]
+    assert cost["moving_ratio"] == pytest.approx(mine["moving"]["mean_s"] / free["moving"]["mean_s"])
+    assert ("settled_ratio" in cost) == ("settled" in mine and "settled" in free)
+    assert mine["settle"]["steps"] == rows[-1]["settle"]["steps"]     # the same foam, the same steps
     assert all("volume_cost" not in r for r in rows[:-1])
     assert rows[0]["settle"]["settled"]               # one bubble falling alone settles at once
     c = t["compile"]

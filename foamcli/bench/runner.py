@@ -124,20 +124,22 @@ def volume_cost_table(t) -> str | None:
         v = r.get("volume_cost")
         if not v:
             continue
-        free = v["free_radius"]
+        mine, free = v["preserve"], v["free_radius"]
         ratio = lambda key: None if v.get(key) is None else f"{v[key]:.2f}x"   # noqa: E731
-        rows.append([f"{r['bubbles']:,}", _rate(r["moving"]), _rate(free["moving"]), ratio("moving_ratio"),
-                     _rate(r.get("settled")), _rate(free.get("settled")), ratio("settled_ratio")])
+        rows.append([f"{r['bubbles']:,}", _rate(mine["moving"]), _rate(free["moving"]), ratio("moving_ratio"),
+                     _rate(mine.get("settled")), _rate(free.get("settled")), ratio("settled_ratio")])
     if not rows:
         return None
     return _table(["bubbles", "moving: preserve", "moving: free-radius", "step time ratio",
                    "settled: preserve", "settled: free-radius", "step time ratio"], rows)
 
 
-VOLUME_COST_CAPTION = ("What keeping the air costs: the same foam under `volume: free-radius` "
-                       "(the thesis's rule: grown, not spread, no volume solve), its phases timed "
-                       "the same way, steps/s (step p10–p90); the ratio is the default's mean "
-                       "step over free-radius's (issue 17 asks for at most 1.3x at 10,000):")
+VOLUME_COST_CAPTION = ("What keeping the air costs: the same foam under the default and under "
+                       "`volume: free-radius` (the thesis's rule: grown, not spread, no volume "
+                       "solve), both grown again and stepped side by side, one step of each in "
+                       "turn, so that the machine's changes of speed fall on both; steps/s (step "
+                       "p10–p90); the ratio is the default's mean step over free-radius's (issue "
+                       "17 asks for at most 1.3x at 10,000):")
 
 
 def timing_notes(t) -> list[str]:

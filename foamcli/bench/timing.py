@@ -15,8 +15,9 @@ measured from scratch in every run, nothing cached:
   the same way, and the speed-up against it (n <= THESIS_METHOD_LIMIT);
 - drawing alone, 1280x720 with everything on, and simulation + drawing (n <= DRAW_LIMIT);
 - peak memory per bubble above the interpreter's own (n >= MEMORY_FROM);
-- what keeping the air costs (VOLUME_COST_SIZES): the same phases under ``volume:
-  free-radius``, and the default's mean step against that one's.
+- what keeping the air costs (VOLUME_COST_SIZES): the same phases of the default and of
+  ``volume: free-radius``, the two foams grown again and stepped side by side, and the
+  default's mean step against that one's.
 
 "Settled" is judged inside the foam: each step's moves less the foam's best rigid motion
 (it falls and may turn as a whole), in radii: the median below CALM_MOVE and the largest
@@ -65,6 +66,7 @@ DRAW_LIMIT = 1000
 MEMORY_FROM = 10_000
 DRAW_FRAMES = 20
 VOLUME_COST_SIZES = (1_000, 10_000)     # rows timed again under volume: free-radius
+FREE_RADIUS = "simulation: {volume: free-radius}\n"
 QUICK_VOLUME_COST_SIZES = (120,)
 COMPILE_TARGET_S = 30.0      # issue 15: a machine's first run compiles every kernel in this
 
@@ -193,37 +195,66 @@ def time_drawing(ctx, scene, model, state, solver) -> dict:
 def time_phases(model, quick: bool, n: int) -> tuple[dict, Stepper]:
     """{moving, settle, settled} of a freshly grown foam (the module's docstring), and
     the stepper that ran them."""
+    phases, steppers = time_side_by_side({"foam": model}, quick, n)
+    return phases["foam"], steppers["foam"]
+
+
+def time_side_by_side(models: dict, quick: bool, n: int) -> tuple[dict, dict]:
+    """time_phases of several foams at once, {name: phases} and {name: stepper}: one
+    step of each in turn, each step timed, so that a change in the machine's speed (this
+    one's swings by up to ~1.9x from hour to hour) falls on all of them alike. The settle
+    allowance is the row's for each foam."""
     moving_steps = QUICK_MOVING_STEPS if quick else MOVING_STEPS
-    stepper = Stepper(model)
-    moving = [stepper.step() for _ in range(moving_steps)]
-    out = {"moving": step_stats(moving), "contacts": stepper.solver.last.contacts}
-    # settle: on until settled, at most the row's time (quick: steps)
-    t0, taken = time.perf_counter(), 0
-    deadline = t0 + 60.0 * SETTLE_MINUTES.get(n, 2.0)
-    while stepper.calm < SETTLED_FOR:
-        if (quick and taken >= QUICK_SETTLE_STEPS) or (not quick and time.perf_counter() > deadline):
+    steppers = {name: Stepper(model) for name, model in models.items()}
+    moving = {name: [] for name in models}
+    for _ in range(moving_steps):
+        for name, stepper in steppers.items():
+            moving[name].append(stepper.step())
+    out = {name: {"moving": step_stats(moving[name]), "contacts": s.solver.last.contacts}
+           for name, s in steppers.items()}
+    # settle: on until settled, at most the row's time (quick: steps) for each
+    taken = dict.fromkeys(models, 0)
+    seconds = {name: float(sum(moving[name])) for name in models}
+    deadline = time.perf_counter() + 60.0 * SETTLE_MINUTES.get(n, 2.0) * len(models)
+    while True:
+        left = [name for name, s in steppers.items() if s.calm < SETTLED_FOR
+                and not (quick and taken[name] >= QUICK_SETTLE_STEPS)]
+        if not left or (not quick and time.perf_counter() > deadline):
             break
-        stepper.step()
-        taken += 1
-    settled = stepper.calm >= SETTLED_FOR
-    out["settle"] = {"steps": moving_steps + taken, "seconds": float(sum(moving) + time.perf_counter() - t0),
-                     "settled": settled, "alone": stepper.alone}
-    if settled:
-        out["settled"] = step_stats([stepper.step() for _ in range(QUICK_SETTLED_STEPS if quick
-                                                                   else SETTLED_STEPS)])
-    return out, stepper
+        for name in left:
+            t = time.perf_counter()
+            steppers[name].step()
+            seconds[name] += time.perf_counter() - t
+            taken[name] += 1
+    settled_steps = QUICK_SETTLED_STEPS if quick else SETTLED_STEPS
+    calm = [name for name, s in steppers.items() if s.calm >= SETTLED_FOR]
+    settled = {name: [] for name in calm}
+    for _ in range(settled_steps):
+        for name in calm:
+            settled[name].append(steppers[name].step())
+    for name, s in steppers.items():
+        out[name]["settle"] = {"steps": moving_steps + taken[name], "seconds": seconds[name],
+                               "settled": name in settled, "alone": s.alone}
+        if name in settled:
+            out[name]["settled"] = step_stats(settled[name])
+    return out, steppers
 
 
-def volume_cost(n: int, quick: bool, preserved: dict) -> dict:
-    """What keeping the air costs (issue 17): the same foam under ``volume: free-radius``
-    (the thesis: grown, not spread, no volume solve), its phases timed the same way, and
-    the default's step against it, moving and settled (1.3: the default's steps take 30%
-    longer)."""
-    free, _ = time_phases(bench_scene(n, "simulation: {volume: free-radius}\n")[1], quick, n)
-    out = {"free_radius": free}
+def volume_cost(n: int, quick: bool) -> dict:
+    """What keeping the air costs (issue 17): the same foam under the default (volume:
+    preserve) and under ``volume: free-radius`` (the thesis: grown, not spread, no volume
+    solve), both grown again and timed side by side (time_side_by_side), and the
+    default's mean step against free-radius's, moving and settled (1.3: the default's
+    steps take 30% longer). Timed apart, minutes from each other, the ratio moved by
+    more than the 30% it judges (1.22x to 1.61x at 10,000 bubbles, four runs of nearly
+    the same code on this machine)."""
+    phases, _ = time_side_by_side({"preserve": bench_model(n),
+                                   "free_radius": bench_scene(n, FREE_RADIUS)[1]}, quick, n)
+    out = dict(phases)
     for phase in ("moving", "settled"):
-        if preserved.get(phase, {}).get("steps") and free.get(phase, {}).get("steps"):
-            out[f"{phase}_ratio"] = preserved[phase]["mean_s"] / free[phase]["mean_s"]
+        mine, free = phases["preserve"].get(phase, {}), phases["free_radius"].get(phase, {})
+        if mine.get("steps") and free.get("steps"):
+            out[f"{phase}_ratio"] = mine["mean_s"] / free["mean_s"]
     return out
 
 
@@ -252,7 +283,7 @@ def time_row(n: int, quick: bool, ctx=None, echo=None) -> dict:
     if n in (QUICK_VOLUME_COST_SIZES if quick else VOLUME_COST_SIZES):
         del stepper
         gc.collect()
-        row["volume_cost"] = volume_cost(n, quick, row)
+        row["volume_cost"] = volume_cost(n, quick)
     if n in THESIS_FPS:
         ref = THESIS_FPS[n]
         row.update(thesis_cholesky_on=ref[0], thesis_cholesky_off=ref[1],
