@@ -105,6 +105,25 @@ def test_a_stale_list_leaves_the_work_to_numba(monkeypatch, tmp_path):
     assert precompile.compile_part(0, 1) is False
 
 
+def test_a_failed_first_run_is_not_tried_again_by_the_same_process(monkeypatch, tmp_path):
+    """A first run whose part cannot compile (a stale list) writes no marker, and the next
+    models built in that process leave the kernels to numba instead of starting helpers
+    again (a stale list once made every solver of the test suite start one)."""
+    import numba
+    from foamcli.sim import kernel_types, precompile
+    monkeypatch.setattr(kernel_types, "KERNELS", ((0, 1.0, "foamcli.sim.grid._gone", "(int64,)"),))
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(precompile, "HELPER", "import sys; sys.exit(1)")    # a helper that fails
+    monkeypatch.setenv("FOAMSIM_PRECOMPILE", "2")
+    monkeypatch.setattr(precompile, "_GIVEN_UP", set())
+    tries = []
+    real = precompile._compile_all
+    monkeypatch.setattr(precompile, "_compile_all", lambda *a: tries.append(a) or real(*a))
+    for _ in range(3):
+        precompile.ensure()
+    assert len(tries) == 1 and not os.path.exists(precompile.marker_path())
+
+
 def test_an_interrupted_first_run_leaves_no_helper_behind(tmp_path):
     cache = str(tmp_path / "cache")
     # SIGINT's own handler, set here: a suite started in the background inherits SIGINT

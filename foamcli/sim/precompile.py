@@ -50,18 +50,25 @@ def _digest() -> str:
     return sources_digest()
 
 
+_GIVEN_UP: set[str] = set()   # markers this process tried to earn and could not
+
+
 def ensure() -> None:
     """Every kernel of kernel_types.py in numba's cache folder: the first time for a
     folder, this process compiles its part and helpers theirs, on the cores it may use
-    (later calls of a kernel load it from the cache); after that, nothing to do."""
+    (later calls of a kernel load it from the cache); after that, nothing to do. Where
+    that failed (a stale kernel_types, a helper that timed out), the process leaves the
+    rest to numba's first calls: a second try per model built would start helpers again
+    for every solver of a test run or a farm worker."""
     parts = processes()
     marker = marker_path()
-    if parts < 2 or marker is None or os.path.exists(marker):
+    if parts < 2 or marker is None or marker in _GIVEN_UP or os.path.exists(marker):
         return                                    # one core: numba's first calls do the same
     with _first_run_lock(marker) as held:
         if held and os.path.exists(marker):      # another first run compiled them meanwhile
             return
-        _compile_all(parts, marker)
+        if not _compile_all(parts, marker):
+            _GIVEN_UP.add(marker)
 
 
 @contextlib.contextmanager
@@ -96,9 +103,9 @@ def _first_run_lock(marker: str):
         yield held                                # closing the file frees the lock
 
 
-def _compile_all(parts: int, marker: str) -> None:
+def _compile_all(parts: int, marker: str) -> bool:
     """This process's part of the kernels and ``parts - 1`` helpers' theirs; the marker
-    written once every part has compiled."""
+    written once every part has compiled. Returns whether every part did."""
     helpers = [subprocess.Popen([sys.executable, "-c", HELPER, str(k), str(parts)],
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
@@ -121,6 +128,7 @@ def _compile_all(parts: int, marker: str) -> None:
                 fh.write("every kernel of foamcli.sim.kernel_types is in this cache\n")
         except OSError:                           # a cache folder we may not write to
             pass
+    return ok
 
 
 def processes() -> int:
