@@ -54,7 +54,7 @@ def test_disk_kernels_match_a_polar_grid():
     omega = solid_angle(edge, h, np.sqrt(rho ** 2 + h ** 2))
     lens = lens_volume(edge, rho, kappa)
     share = face_fraction(G, S, rho, 1e-9 * rho)
-    polar, quartic = moments(edge, rho)
+    polar, quartic, sextic = moments(edge, rho)
     n = 1500
     for k in range(b):
         rr = (np.arange(n) + 0.5) / n * rho[k]
@@ -71,14 +71,15 @@ def test_disk_kernels_match_a_polar_grid():
         assert lens[k] == pytest.approx(np.sum(inside * height * dA), rel=1e-3, abs=1e-12)
         assert polar[k] == pytest.approx(np.sum(inside * Rg ** 2 * dA), rel=1e-3, abs=1e-9 * rho[k] ** 4)
         assert quartic[k] == pytest.approx(np.sum(inside * Rg ** 4 * dA), rel=1e-3, abs=1e-9 * rho[k] ** 6)
+        assert sextic[k] == pytest.approx(np.sum(inside * Rg ** 6 * dA), rel=1e-3, abs=1e-9 * rho[k] ** 8)
     assert 0.0 < share.min() and share.max() == 1.0               # cut disks, and a whole one
 
 
 def test_gently_curved_lenses_come_from_the_moments_within_their_bound():
-    """Below κ rho = LENS_SERIES a lens is the two-term series from the face's moments
-    (measure.lens_series), not the Gauss-Legendre sum: on both sides of the switch, a
-    cut disk's lens against a fine polar grid of the cap's height, within the series'
-    bound 0.375 (κ rho)⁴ below it and 1e-4 above; the two meet at the switch."""
+    """Below κ rho = LENS_SERIES a lens is the three-term series from the face's moments
+    (measure.lens_three_terms), not the Gauss-Legendre sum: on both sides of the switch,
+    a cut disk's lens against a fine polar grid of the cap's height, within the series'
+    bound 0.25 (κ rho)⁶ below it and 1e-4 above; the two meet at the switch."""
     from foamcli.walls.measure import LENS_SERIES
     rho = np.ones(4)
     G = np.array([[[1.0, 0.0], [0.0, 1.0]]] * 4)
@@ -95,9 +96,9 @@ def test_gently_curved_lenses_come_from_the_moments_within_their_bound():
     for k, x in enumerate(kr):
         height = x * (1 - Rg ** 2) / (np.sqrt(1 - x ** 2 * Rg ** 2) + np.sqrt(1 - x ** 2))
         want = np.sum(inside * height * dA)
-        bound = 0.375 * x ** 4 if x < LENS_SERIES else 1e-4
+        bound = 0.25 * x ** 6 if x < LENS_SERIES else 1e-4
         assert lens[k] == pytest.approx(want, rel=bound + 2e-6), x
-    assert lens[1] == pytest.approx(lens[2], rel=0.375 * LENS_SERIES ** 4)   # the switch
+    assert lens[1] == pytest.approx(lens[2], rel=0.25 * LENS_SERIES ** 6)    # the switch
 
 
 def test_an_enclosed_cube_cell_s_pressure_turns_its_edges_to_120_degrees():

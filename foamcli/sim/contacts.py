@@ -108,7 +108,7 @@ class ContactFinder:
         if self._vis_pairs is None:
             self._vis_p, self._vis_r = p.copy(), r.copy()
             weight = np.empty(len(i))
-            geometry = FaceGeometry.empty(len(i)) if self.with_geometry else None
+            geometry = FaceGeometry.unset(len(i)) if self.with_geometry else None   # all decided
             self._decide(p, self._vis_r, i, j, key, np.arange(len(i)), weight, geometry)
             self.visibility_evaluations += 1
             self._revision += 1
@@ -135,9 +135,9 @@ class ContactFinder:
                     carry = len(old_key) and not np.all(dirty[i] | dirty[j])
                     if carry:
                         geometry.take_in_place(at)
-                    else:                                      # the old can go first
+                    else:                  # the old can go first; every pair is decided below
                         self._geometry = geometry = None
-                        geometry = self._geometry = FaceGeometry.empty(len(key))
+                        geometry = self._geometry = FaceGeometry.unset(len(key))
                 if self._hiders is not None and self._hiders_of is old_key and len(old_key):
                     # carried with the same match (take: 6x faster than a fancy index here)
                     self._hiders = np.take(self._hiders, at, axis=0)

@@ -77,6 +77,13 @@ class FaceGeometry:
     def empty(m: int) -> "FaceGeometry":
         return FaceGeometry(*(np.zeros(m) for _ in range(10)))
 
+    @staticmethod
+    def unset(m: int) -> "FaceGeometry":
+        """Fields left as malloc gives them, for pairs that are all decided next (the
+        kernel writes every field of a pair it decides): a moving foam's 10 x 8 bytes a
+        pair, zeroed, were ~1.4 ms of its 10,000-bubble step."""
+        return FaceGeometry(*(np.empty(m) for _ in range(10)))
+
     @property
     def h_j(self) -> np.ndarray:
         """The wall's signed distance from p_j, d - c_ij, m: made when asked, not kept (a
@@ -140,7 +147,7 @@ def _fill(out: FaceGeometry, idx, edge: Boundary, rho, r_i, r_j, kappa) -> None:
     out.omega_i[idx] = solid_angle(edge, out.h_i[idx], r_i)
     out.omega_j[idx] = solid_angle(edge, out.h_j[idx], r_j)
     out.lens[idx] = lens_volume(edge, rho, kappa)
-    out.polar[idx], out.quartic[idx] = moments(edge, rho)
+    out.polar[idx], out.quartic[idx], _ = moments(edge, rho)
 
 
 def free_weight(free_share: np.ndarray, full: float = FREE_SHARE) -> np.ndarray:

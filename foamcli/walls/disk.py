@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .measure import LENS_SERIES, lens_series
+from .measure import LENS_SERIES, lens_three_terms
 
 CHUNK = 4096                 # disks per vectorised batch
 
@@ -157,14 +157,17 @@ def solid_angle(edge: Boundary, h: np.ndarray, radius: np.ndarray) -> np.ndarray
 
 
 def moments(edge: Boundary, rho: np.ndarray):
-    """∫∫ r² dA and ∫∫ r⁴ dA over the region about the disk's centre, (b,) each: ∮ r⁴/4 dθ
-    and ∮ r⁶/6 dθ, an arc adding rho⁴/4 (rho⁶/6) x its angle, a line piece
-    ∫ S (S² + τ²)/4 dτ (∫ S (S² + τ²)²/6 dτ): r² dθ = S dτ on it."""
+    """∫∫ r² dA, ∫∫ r⁴ dA and ∫∫ r⁶ dA over the region about the disk's centre, (b,) each:
+    ∮ r⁴/4 dθ, ∮ r⁶/6 dθ and ∮ r⁸/8 dθ, an arc adding rho⁴/4 (rho⁶/6, rho⁸/8) x its angle,
+    a line piece ∫ S (S² + τ²)/4 dτ (∫ S (S² + τ²)²/6 dτ, ∫ S (S² + τ²)³/8 dτ): r² dθ = S dτ
+    on it."""
     S, a, b = edge.S, edge.lo, edge.hi
-    d1, d3, d5 = b - a, (b ** 3 - a ** 3) / 3.0, (b ** 5 - a ** 5) / 5.0
+    d1, d3, d5, d7 = b - a, (b ** 3 - a ** 3) / 3.0, (b ** 5 - a ** 5) / 5.0, (b ** 7 - a ** 7) / 7.0
     polar = rho ** 4 * edge.arc / 4.0 + np.sum(S * (S ** 2 * d1 + d3), axis=1) / 4.0
     quartic = rho ** 6 * edge.arc / 6.0 + np.sum(S * (S ** 4 * d1 + 2.0 * S ** 2 * d3 + d5), axis=1) / 6.0
-    return polar, quartic
+    sextic = rho ** 8 * edge.arc / 8.0 + np.sum(
+        S * (S ** 6 * d1 + 3.0 * S ** 4 * d3 + 3.0 * S ** 2 * d5 + d7), axis=1) / 8.0
+    return polar, quartic, sextic
 
 
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(8)
@@ -176,10 +179,10 @@ def lens_volume(edge: Boundary, rho: np.ndarray, kappa: np.ndarray) -> np.ndarra
 
     ∫∫ height dA = ∮ G(r) dθ with G(r) = ∫_0^r height(s) s ds: an arc adds G(rho) × its
     angle, a line piece ∫ S G(r) / r² dτ (r² = S² + τ²: smooth, by Gauss-Legendre); below
-    κ rho = LENS_SERIES, the series from the region's moments (measure.lens_series)."""
+    κ rho = LENS_SERIES, the series from the region's moments (measure.lens_three_terms)."""
     q = (kappa * rho) ** 2
-    polar, quartic = moments(edge, rho)
-    series_lens = lens_series(kappa, rho ** 2, _area_share(edge, rho) * np.pi * rho ** 2, polar, quartic)
+    series_lens = lens_three_terms(kappa, rho ** 2, _area_share(edge, rho) * np.pi * rho ** 2,
+                                   *moments(edge, rho))
 
     def G(r2):
         x = kappa[:, None] ** 2 * r2

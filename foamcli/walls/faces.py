@@ -154,12 +154,12 @@ def _faces(p, r, i, j, subset, adj, areas: float | None, geometry: bool = False)
     visible[held] = True
     if geometry:
         # each line's third bubble k: the angles of the triangle (i, j, k) at i and at j
+        # (atan2 of |n x e| and n·e: the cross product is the same from i and from j)
         e_i, e_j = p[k] - p[i[q]], p[k] - p[j[q]]
+        cross = np.linalg.norm(np.cross(normal[q], e_i), axis=1)
         angles = np.zeros((2, len(pairs), width))
-        angles[0, row, slot] = np.arccos(np.clip(np.einsum("ij,ij->i", normal[q], e_i)
-                                                 / np.linalg.norm(e_i, axis=1), -1.0, 1.0))
-        angles[1, row, slot] = np.arccos(np.clip(-np.einsum("ij,ij->i", normal[q], e_j)
-                                                 / np.linalg.norm(e_j, axis=1), -1.0, 1.0))
+        angles[0, row, slot] = np.arctan2(cross, np.einsum("ij,ij->i", normal[q], e_i))
+        angles[1, row, slot] = np.arctan2(cross, -np.einsum("ij,ij->i", normal[q], e_j))
         return done(pairs, G, S, count, tol, angles)
     if areas is not None:
         fraction[~visible] = 0.0

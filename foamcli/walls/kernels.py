@@ -18,7 +18,7 @@ import numpy as np
 
 from ..parallel import threads
 from .faces import FACE_RAMP, VISIBILITY_SLACK
-from .measure import LENS_NODES, LENS_WEIGHTS, _edges, _lens, _moments, _solid_angle
+from .measure import LENS_NODES, LENS_WEIGHTS, _edges, _lens, _moments, _solid_angles
 from .region import _boundary, _meets, _prune
 
 HIDERS = 4                   # bubbles kept per pair that together hid its wall (_meets' first round)
@@ -133,12 +133,11 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
             weight[q] = _smoothstep(share * rho2 / (face_ramp * small * small))
             if geometry:
                 area[q] = share * math.pi * rho2
-                omega_i[q] = _solid_angle(S, lo, hi, w, arc, c, r[i])
-                omega_j[q] = _solid_angle(S, lo, hi, w, arc, d - c, r[j])
+                omega_i[q], omega_j[q] = _solid_angles(S, lo, hi, w, arc, c, d - c, r[i], r[j])
                 kappa = abs(r[i] - r[j]) / (r[i] * r[j])
-                polar[q], quartic[q] = _moments(S, lo, hi, w, arc, rho2)
+                polar[q], quartic[q], sextic = _moments(S, lo, hi, w, arc, rho2)
                 lens[q] = _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights, area[q], polar[q],
-                                quartic[q])
+                                quartic[q], sextic)
                 edge_i[q], edge_j[q] = _edges(p, i, j, nx, ny, nz, ids, lo, hi, w)
 
 

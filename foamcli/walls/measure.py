@@ -11,27 +11,50 @@ import numba as nb
 import numpy as np
 
 LENS_NODES, LENS_WEIGHTS = np.polynomial.legendre.leggauss(8)   # Gauss-Legendre, 8 points
-# below this κ rho, a lens is its two-term series from the face's moments (lens_series):
-# within 0.375 (κ rho)⁴ < 6e-4 of itself, and 80% of a foam's walls, at a tenth of the cost
-LENS_SERIES = 0.2
+# below this κ rho, a face's lens is its three-term series from the face's moments
+# (lens_three_terms): within 0.25 (κ rho)⁶ < 5e-4 of itself, and 97% of a moving foam's
+# walls, at a tenth of the cost (two terms, within 0.375 (κ rho)⁴, served up to 0.2: 80%)
+LENS_SERIES = 0.35
+
+
+@nb.njit(cache=True, inline="always")
+def _atan2(y, x):
+    """math.atan2(y, x) where y >= 0 or x > 0, as the atan of the quotient moved by π
+    where x < 0: glibc's atan2 took 1.6x its atan and quotient."""
+    if x == 0.0:
+        return 0.0 if y == 0.0 else 0.5 * math.pi
+    t = math.atan(y / x)
+    return t + math.pi if x < 0.0 else t
 
 
 @nb.njit(cache=True)
-def _solid_angle(S, lo, hi, w, arc, h, radius):
-    """disk.solid_angle for one disk seen from height h over its centre."""
-    sh = 1.0 if h >= 0.0 else -1.0
-    ah = abs(h)
+def _solid_angles(S, lo, hi, w, arc, h_i, h_j, r_i, r_j):
+    """disk.solid_angle for one disk seen from heights h_i and h_j over its centre (the
+    two cells' centres), both at once: a line piece's two atans are one atan2 of their
+    difference, atan x1 - atan x0 = atan2(x1 - x0, 1 + x1 x0), both scaled by
+    a² D1 D0 > 0 so that nothing is divided (x = |h| τ / (a D), D = sqrt(τ² + a² + h²)),
+    and τ² + a² serves both heights."""
+    a_i, a_j = abs(h_i), abs(h_j)
     inside = True
-    lines = 0.0
+    lines_i, lines_j = 0.0, 0.0
     for l in range(w):
         if S[l] < 0.0:
             inside = False
+        t1, t0 = hi[l], lo[l]
+        if t1 <= t0:
+            continue                               # no piece on the boundary: adds 0
         a = max(abs(S[l]), 1e-300)
         ss = 1.0 if S[l] >= 0.0 else -1.0
-        t1, t0 = hi[l], lo[l]
-        lines += ss * (math.atan(ah * t1 / (a * math.sqrt(t1 * t1 + a * a + ah * ah)))
-                       - math.atan(ah * t0 / (a * math.sqrt(t0 * t0 + a * a + ah * ah))))
-    return sh * 2.0 * math.pi * (1.0 if inside else 0.0) - (h / radius) * arc - sh * lines
+        b1, b0 = t1 * t1 + a * a, t0 * t0 + a * a
+        d1, d0 = math.sqrt(b1 + a_i * a_i), math.sqrt(b0 + a_i * a_i)
+        lines_i += ss * _atan2(a_i * a * (t1 * d0 - t0 * d1), a * a * d1 * d0 + a_i * a_i * t1 * t0)
+        d1, d0 = math.sqrt(b1 + a_j * a_j), math.sqrt(b0 + a_j * a_j)
+        lines_j += ss * _atan2(a_j * a * (t1 * d0 - t0 * d1), a * a * d1 * d0 + a_j * a_j * t1 * t0)
+    whole = 2.0 * math.pi * (1.0 if inside else 0.0)
+    s_i = 1.0 if h_i >= 0.0 else -1.0
+    s_j = 1.0 if h_j >= 0.0 else -1.0
+    return (s_i * (whole - lines_i) - (h_i / r_i) * arc,
+            s_j * (whole - lines_j) - (h_j / r_j) * arc)
 
 
 @nb.njit(cache=True, inline="always")
@@ -54,14 +77,25 @@ def lens_series(kappa, rho2, area, polar, quartic):
     return kappa * ((rho2 * area - polar) / 2.0 + kappa * kappa * (rho2 * rho2 * area - quartic) / 8.0)
 
 
+def lens_three_terms(kappa, rho2, area, polar, quartic, sextic):
+    """lens_series with the next term of the height, κ⁵ (rho⁶ - r⁶)/16, integrated over
+    the face (sextic: ∫∫ r⁶ dA): within 0.25 (κ rho)⁶ of the lens (the next term's
+    share of the first is (κ rho)⁶ / 8 over a whole disk); numpy arrays or floats."""
+    k2 = kappa * kappa
+    r4 = rho2 * rho2
+    return kappa * ((rho2 * area - polar) / 2.0
+                    + k2 * ((r4 * area - quartic) / 8.0 + k2 * (r4 * rho2 * area - sextic) / 16.0))
+
+
 _lens_series = nb.njit(cache=True, inline="always")(lens_series)
+_lens_three_terms = nb.njit(cache=True, inline="always")(lens_three_terms)
 
 
 @nb.njit(cache=True)
-def _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights, area, polar, quartic):
+def _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights, area, polar, quartic, sextic):
     """disk.lens_volume for one disk of this area and moments."""
     if kappa * rho < LENS_SERIES:
-        return _lens_series(kappa, rho * rho, area, polar, quartic)
+        return _lens_three_terms(kappa, rho * rho, area, polar, quartic, sextic)
     total = _lens_G(rho * rho, kappa, rho) * arc
     for l in range(w):
         mid, half = 0.5 * (hi[l] + lo[l]), 0.5 * (hi[l] - lo[l])
@@ -74,10 +108,10 @@ def _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights, area, polar, quartic):
 
 @nb.njit(cache=True)
 def _moments(S, lo, hi, w, arc, rho2):
-    """disk.moments for one disk: ∫∫ r² dA and ∫∫ r⁴ dA (powers multiplied out: numba
-    calls pow for ** of floats)."""
+    """disk.moments for one disk: ∫∫ r² dA, ∫∫ r⁴ dA and ∫∫ r⁶ dA (powers multiplied
+    out: numba calls pow for ** of floats)."""
     rho4 = rho2 * rho2
-    polar, quartic = rho4 * arc / 4.0, rho4 * rho2 * arc / 6.0
+    polar, quartic, sextic = rho4 * arc / 4.0, rho4 * rho2 * arc / 6.0, rho4 * rho4 * arc / 8.0
     for l in range(w):
         s2 = S[l] * S[l]
         a, b = lo[l], hi[l]
@@ -85,15 +119,20 @@ def _moments(S, lo, hi, w, arc, rho2):
         d1 = b - a
         d3 = (b2 * b - a2 * a) / 3.0
         d5 = (b2 * b2 * b - a2 * a2 * a) / 5.0
+        d7 = (b2 * b2 * b2 * b - a2 * a2 * a2 * a) / 7.0
         polar += S[l] * (s2 * d1 + d3) / 4.0
         quartic += S[l] * (s2 * s2 * d1 + 2.0 * s2 * d3 + d5) / 6.0
-    return polar, quartic
+        sextic += S[l] * (s2 * s2 * s2 * d1 + 3.0 * s2 * s2 * d3 + 3.0 * s2 * d5 + d7) / 8.0
+    return polar, quartic, sextic
 
 
 @nb.njit(cache=True)
 def _edges(p, i, j, nx, ny, nz, ids, lo, hi, w):
     """cells.plateau_edges of one face: Σ over its line pieces of length x (the angle of
-    the triangle (i, j, k) at i, at j, less 60°), for the third bubbles k = ids[:w]."""
+    the triangle (i, j, k) at i, at j, less 60°), for the third bubbles k = ids[:w]. Each
+    angle is atan2(|n x e|, n·e) for e from its corner to k: the cross product is the
+    same at i and at j (n is along j - i), and exact where the triangle is flat, where
+    an arccos of the cosine loses half its digits."""
     at_i, at_j = 0.0, 0.0
     for l in range(w):
         length = hi[l] - lo[l]
@@ -102,10 +141,8 @@ def _edges(p, i, j, nx, ny, nz, ids, lo, hi, w):
         k = ids[l]
         ex, ey, ez = p[k, 0] - p[i, 0], p[k, 1] - p[i, 1], p[k, 2] - p[i, 2]
         fx, fy, fz = p[k, 0] - p[j, 0], p[k, 1] - p[j, 1], p[k, 2] - p[j, 2]
-        e = max(math.sqrt(ex * ex + ey * ey + ez * ez), 1e-300)
-        f = max(math.sqrt(fx * fx + fy * fy + fz * fz), 1e-300)
-        cos_i = min(max((nx * ex + ny * ey + nz * ez) / e, -1.0), 1.0)
-        cos_j = min(max(-(nx * fx + ny * fy + nz * fz) / f, -1.0), 1.0)
-        at_i += length * (math.acos(cos_i) - math.pi / 3.0)
-        at_j += length * (math.acos(cos_j) - math.pi / 3.0)
+        cx, cy, cz = ny * ez - nz * ey, nz * ex - nx * ez, nx * ey - ny * ex
+        cross = math.sqrt(cx * cx + cy * cy + cz * cz)
+        at_i += length * (_atan2(cross, nx * ex + ny * ey + nz * ez) - math.pi / 3.0)
+        at_j += length * (_atan2(cross, -(nx * fx + ny * fy + nz * fz)) - math.pi / 3.0)
     return at_i, at_j
