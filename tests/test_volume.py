@@ -75,6 +75,34 @@ def test_disk_kernels_match_a_polar_grid():
     assert 0.0 < share.min() and share.max() == 1.0               # cut disks, and a whole one
 
 
+def test_compiled_solid_angles_are_numpy_s_for_many_sided_faces_at_any_scale():
+    """measure._solid_angles adds a face's line pieces' angles as a product of complex
+    numbers with one atan at the end: against disk.solid_angle (an atan per piece) for
+    faces of up to 16 sides around their centre (the pieces' angles add past π: wraps)
+    and off it, seen from either side, at lengths of 1 and of 1e-12 (the product of
+    sixteen factors of length⁴ leaves the floats unless rescaled)."""
+    from foamcli.walls.measure import _solid_angles
+    rng = np.random.default_rng(5)
+    b, w = 40, 16
+    ang = np.sort(rng.uniform(0, 2 * np.pi, (b, w)), axis=1)
+    ang[:10] = np.linspace(0, 2 * np.pi, w, endpoint=False) + rng.uniform(0, 1, (10, 1))
+    G = np.stack([np.cos(ang), np.sin(ang)], -1)
+    rho = rng.uniform(0.5, 1.5, b)
+    S = rng.uniform(-0.3, 1.0, (b, w)) * rho[:, None]
+    S[:10] = rng.uniform(0.7, 0.95, (10, 1)) * rho[:10, None]     # regular, centre inside
+    edge = boundary(G, S, rho, 1e-9 * rho)
+    h_i, h_j = rng.uniform(-1, 1, b) * rho, rng.uniform(-1, 1, b) * rho
+    r_i, r_j = np.hypot(rho, h_i), np.hypot(rho, h_j)
+    want_i, want_j = solid_angle(edge, h_i, r_i), solid_angle(edge, h_j, r_j)
+    assert edge.inside[:10].all() and (np.abs(want_i[:10]) > 0.1).all()
+    for scale in (1.0, 1e-12):
+        for k in range(b):
+            got = _solid_angles(edge.S[k] * scale, edge.lo[k] * scale, edge.hi[k] * scale, w,
+                                edge.arc[k], h_i[k] * scale, h_j[k] * scale, r_i[k] * scale,
+                                r_j[k] * scale)
+            assert got == pytest.approx((want_i[k], want_j[k]), abs=1e-12), (scale, k)
+
+
 def test_gently_curved_lenses_come_from_the_moments_within_their_bound():
     """Below κ rho = LENS_SERIES a lens is the three-term series from the face's moments
     (measure.lens_three_terms), not the Gauss-Legendre sum: on both sides of the switch,

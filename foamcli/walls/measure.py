@@ -27,16 +27,46 @@ def _atan2(y, x):
     return t + math.pi if x < 0.0 else t
 
 
+@nb.njit(cache=True, inline="always")
+def _turn(zx, zy, x, y, ss, wraps):
+    """z (zx, zy) turned by the angle of (x, ss y), y >= 0: of [0, π) the way ss says, and
+    the count of z's wraps past π (angles of y >= 0 in [0, π], of y < 0 in (-π, 0)): turned
+    anticlockwise by less than π, z wraps where it leaves y >= 0 for y < 0, clockwise
+    where it leaves y < 0 for y >= 0. Rescaled where it grows small (its factors are
+    lengths to the fourth: a few dozen would leave the floats)."""
+    y = ss * y
+    nx, ny = zx * x - zy * y, zx * y + zy * x
+    if ss > 0.0:
+        wraps += (zy >= 0.0) & (ny < 0.0)
+    else:
+        wraps -= (zy < 0.0) & (ny >= 0.0)
+    size = abs(nx) + abs(ny)
+    if size < 1e-150:
+        nx, ny = nx * 1e150, ny * 1e150
+    elif size > 1e150:
+        nx, ny = nx * 1e-150, ny * 1e-150
+    return nx, ny, wraps
+
+
+@nb.njit(cache=True, inline="always")
+def _angle(zx, zy, wraps):
+    """The angle that _turn's z and wraps stand for, radians."""
+    a = _atan2(zy, zx) if zy >= 0.0 else -_atan2(-zy, zx)
+    return a + 2.0 * math.pi * wraps
+
+
 @nb.njit(cache=True)
 def _solid_angles(S, lo, hi, w, arc, h_i, h_j, r_i, r_j):
     """disk.solid_angle for one disk seen from heights h_i and h_j over its centre (the
-    two cells' centres), both at once: a line piece's two atans are one atan2 of their
-    difference, atan x1 - atan x0 = atan2(x1 - x0, 1 + x1 x0), both scaled by
-    a² D1 D0 > 0 so that nothing is divided (x = |h| τ / (a D), D = sqrt(τ² + a² + h²)),
-    and τ² + a² serves both heights."""
+    two cells' centres), both at once. A line piece adds atan x1 - atan x0 =
+    atan2(x1 - x0, 1 + x1 x0), both scaled by a² D1 D0 > 0 so that nothing is divided
+    (x = |h| τ / (a D), D = sqrt(τ² + a² + h²)); the pieces' angles add as the complex
+    numbers (1 + x1 x0, x1 - x0) multiply, so one atan serves the face (_turn), not one
+    a piece. τ² + a² serves both heights."""
     a_i, a_j = abs(h_i), abs(h_j)
     inside = True
-    lines_i, lines_j = 0.0, 0.0
+    zx_i, zy_i, zx_j, zy_j = 1.0, 0.0, 1.0, 0.0
+    wraps_i, wraps_j = 0, 0
     for l in range(w):
         if S[l] < 0.0:
             inside = False
@@ -47,9 +77,12 @@ def _solid_angles(S, lo, hi, w, arc, h_i, h_j, r_i, r_j):
         ss = 1.0 if S[l] >= 0.0 else -1.0
         b1, b0 = t1 * t1 + a * a, t0 * t0 + a * a
         d1, d0 = math.sqrt(b1 + a_i * a_i), math.sqrt(b0 + a_i * a_i)
-        lines_i += ss * _atan2(a_i * a * (t1 * d0 - t0 * d1), a * a * d1 * d0 + a_i * a_i * t1 * t0)
+        zx_i, zy_i, wraps_i = _turn(zx_i, zy_i, a * a * d1 * d0 + a_i * a_i * t1 * t0,
+                                    a_i * a * (t1 * d0 - t0 * d1), ss, wraps_i)
         d1, d0 = math.sqrt(b1 + a_j * a_j), math.sqrt(b0 + a_j * a_j)
-        lines_j += ss * _atan2(a_j * a * (t1 * d0 - t0 * d1), a * a * d1 * d0 + a_j * a_j * t1 * t0)
+        zx_j, zy_j, wraps_j = _turn(zx_j, zy_j, a * a * d1 * d0 + a_j * a_j * t1 * t0,
+                                    a_j * a * (t1 * d0 - t0 * d1), ss, wraps_j)
+    lines_i, lines_j = _angle(zx_i, zy_i, wraps_i), _angle(zx_j, zy_j, wraps_j)
     whole = 2.0 * math.pi * (1.0 if inside else 0.0)
     s_i = 1.0 if h_i >= 0.0 else -1.0
     s_j = 1.0 if h_j >= 0.0 else -1.0
