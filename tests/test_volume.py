@@ -81,7 +81,7 @@ def test_compiled_solid_angles_are_numpy_s_for_many_sided_faces_at_any_scale():
     faces of up to 16 sides around their centre (the pieces' angles add past π: wraps)
     and off it, seen from either side, at lengths of 1 and of 1e-12 (the product of
     sixteen factors of length⁴ leaves the floats unless rescaled)."""
-    from foamcli.walls.measure import _solid_angles
+    from foamcli.walls.measure import _angle, _solid_angles, _turn
     rng = np.random.default_rng(5)
     b, w = 40, 16
     ang = np.sort(rng.uniform(0, 2 * np.pi, (b, w)), axis=1)
@@ -101,6 +101,11 @@ def test_compiled_solid_angles_are_numpy_s_for_many_sided_faces_at_any_scale():
                                 edge.arc[k], h_i[k] * scale, h_j[k] * scale, r_i[k] * scale,
                                 r_j[k] * scale)
             assert got == pytest.approx((want_i[k], want_j[k]), abs=1e-12), (scale, k)
+    # a piece's angle that rounding left just below 0 turns z = 1 by nothing, not by 2π
+    zx, zy, wraps = _turn(1.0, 0.0, 1.0, -1e-30, 1.0, 0)
+    assert _angle(zx, zy, wraps) == pytest.approx(0.0, abs=1e-15)
+    zx, zy, wraps = _turn(1.0, -1e-20, 1.0, -1e-30, -1.0, 0)
+    assert _angle(zx, zy, wraps) == pytest.approx(0.0, abs=1e-15)
 
 
 def test_gently_curved_lenses_come_from_the_moments_within_their_bound():

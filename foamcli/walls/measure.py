@@ -32,9 +32,11 @@ def _turn(zx, zy, x, y, ss, wraps):
     """z (zx, zy) turned by the angle of (x, ss y), y >= 0: of [0, π) the way ss says, and
     the count of z's wraps past π (angles of y >= 0 in [0, π], of y < 0 in (-π, 0)): turned
     anticlockwise by less than π, z wraps where it leaves y >= 0 for y < 0, clockwise
-    where it leaves y < 0 for y >= 0. Rescaled where it grows small (its factors are
-    lengths to the fourth: a few dozen would leave the floats)."""
-    y = ss * y
+    where it leaves y < 0 for y >= 0. A y that rounding left below 0 (a piece an ulp
+    long) counts as 0: turned the other way from z = 1, z would count a wrap, 2π.
+    Rescaled where it grows small (its factors are lengths to the fourth: a few dozen
+    would leave the floats)."""
+    y = ss * max(y, 0.0)
     nx, ny = zx * x - zy * y, zx * y + zy * x
     if ss > 0.0:
         wraps += (zy >= 0.0) & (ny < 0.0)
