@@ -75,6 +75,22 @@ def test_disk_kernels_match_a_polar_grid():
     assert 0.0 < share.min() and share.max() == 1.0               # cut disks, and a whole one
 
 
+def test_the_kernels_atan2_is_the_library_s_to_an_ulp_or_two():
+    """measure._atan2 (Cephes' atan, reduced on (y, |x|)) against numpy's arctan2 for
+    y >= 0, over angles in every branch of its reduction, tiny and huge magnitudes, the
+    axes and 0."""
+    import numba as nb
+    from foamcli.walls.measure import _atan2
+    each = nb.njit(lambda ys, xs: [_atan2(y, x) for y, x in zip(ys, xs)])
+    rng = np.random.default_rng(6)
+    angle = rng.uniform(0.0, np.pi, 20000)
+    size = 10.0 ** rng.uniform(-200, 200, 20000)
+    ys = np.r_[size * np.sin(angle), 0.0, 0.0, 1.0, 1e-300, 1.0, 2.0, 1.0]
+    xs = np.r_[size * np.cos(angle), 1.0, -1.0, 0.0, 1.0, 1e-300, -2.0, 0.0]
+    got, want = np.array(each(ys, xs)), np.arctan2(ys, xs)
+    np.testing.assert_allclose(got, want, rtol=5e-16, atol=0.0)
+
+
 def test_compiled_solid_angles_are_numpy_s_for_many_sided_faces_at_any_scale():
     """measure._solid_angles adds a face's line pieces' angles as a product of complex
     numbers with one atan at the end: against disk.solid_angle (an atan per piece) for

@@ -74,8 +74,10 @@ def _product(indptr, indices, data, shift, active, x, out):
         out[r] = s
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath={"reassoc", "nsz"})
 def _dot(a, b):
+    # reassociated: vectorised, four times faster than one add after another (~2 us for
+    # 8,400 unknowns, ~8 serial); its order is the compiler's, the same on any thread count
     s = 0.0
     for k in range(len(a)):
         s += a[k] * b[k]

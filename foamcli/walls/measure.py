@@ -17,14 +17,35 @@ LENS_NODES, LENS_WEIGHTS = np.polynomial.legendre.leggauss(8)   # Gauss-Legendre
 LENS_SERIES = 0.35
 
 
+# Cephes' atan (S. L. Moshier's atan.c, as scipy.special has it): a rational function on
+# |u| <= tan π/8 after the reduction atan x = π/4 + atan((x - 1)/(x + 1)), = π/2 - atan(1/x)
+_T3P8 = 2.41421356237309504880          # tan 3π/8
+_MOREBITS = 6.123233995736765886130e-17  # π/2 less its double
+
+
 @nb.njit(cache=True, inline="always")
 def _atan2(y, x):
-    """math.atan2(y, x) where y >= 0 or x > 0, as the atan of the quotient moved by π
-    where x < 0: glibc's atan2 took 1.6x its atan and quotient."""
-    if x == 0.0:
-        return 0.0 if y == 0.0 else 0.5 * math.pi
-    t = math.atan(y / x)
-    return t + math.pi if x < 0.0 else t
+    """math.atan2(y, x) for y >= 0, within an ulp or two: Cephes' atan with its reduction
+    done on (y, |x|), so that y / x is never divided out (one division and the rational
+    function's, where glibc's atan of the quotient took 2.2x as long)."""
+    ax = abs(x)
+    if y > _T3P8 * ax:
+        u, base, more = -ax / y, 0.5 * math.pi, _MOREBITS
+    elif y > 0.66 * ax:
+        u, base, more = (y - ax) / (y + ax), 0.25 * math.pi, 0.5 * _MOREBITS
+    elif y == 0.0:
+        u, base, more = 0.0, 0.0, 0.0
+    else:
+        u, base, more = y / ax, 0.0, 0.0
+    z = u * u
+    p = ((((-8.750608600031904122785e-1 * z - 1.615753718733365076637e1) * z
+           - 7.500855792314704667340e1) * z - 1.228866684490136173410e2) * z
+         - 6.485021904942025371773e1)
+    q = (((((z + 2.485846490142306297962e1) * z + 1.650270098316988542046e2) * z
+           + 4.328810604912902668951e2) * z + 4.853903996359136964868e2) * z
+         + 1.945506571482613964425e2)
+    t = base + (u * z * p / q + u + more)
+    return math.pi - t if x < 0.0 else t
 
 
 @nb.njit(cache=True, inline="always")
