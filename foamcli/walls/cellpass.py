@@ -48,7 +48,7 @@ def face_sums(n, i, j, on, area, h_i, d, omega_i, omega_j, edge_i, edge_j):
     return has, outside, sums[0] + sums[4], sums[1] + sums[5], sums[2] + sums[6], sums[3] + sums[7]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, parallel=True)
 def cap_pass(R, weight, rim_weight, P, i, j, on, area, h_i, d, lens, polar, quartic, curved,
              near_coincident, max_bend, caps, gains):
     """Each face's cap and the Jacobian's off-diagonal, for the faces on (i, j: their
@@ -72,38 +72,48 @@ def cap_pass(R, weight, rim_weight, P, i, j, on, area, h_i, d, lens, polar, quar
     face's own circle, as their arcs on the spheres' circle are short (a cap through a
     smaller circle dips below the plane there, out of the balls)."""
     n = len(R)
-    gain_i = np.zeros(n)
-    gain_j = np.zeros(n)
     off = np.empty(len(on))
-    for t in range(len(on)):
+    # the faces in parallel, each its own; their sums after, in turn (the same bits)
+    for t in nb.prange(len(on)):
         q = on[t]
         a, b = i[t], j[t]
         # nearly coincident centres move their wall without bound (c = Δw / 2d): cap that
         off[t] = area[q] / (2.0 * max(d[q], near_coincident * (R[a] + R[b])))
         gains[t] = 0.0
-        if not curved:
-            continue
-        rho2 = max(R[a] * R[a] - h_i[q] * h_i[q], 0.0)
-        rim = min(rim_weight[a], rim_weight[b])
-        rim2 = rim * rho2 + (1.0 - rim) * area[q] / np.pi
-        laplace = (R[b] - R[a]) / (R[a] * R[b])           # signed like kappa
-        bound = max(max_bend / max(math.sqrt(max(rho2, rim2)), 1e-300), abs(laplace))
-        kappa = min(max(P[a] - P[b], -bound), bound)
-        share = min(weight[a], weight[b])
-        sign = 1.0 if laplace > 0.0 else (-1.0 if laplace < 0.0 else 0.0)
-        gain = (_lens_series(kappa, rho2, area[q], polar[q], quartic[q])
-                + share * (sign * lens[q] - _lens_series(laplace, rho2, area[q], polar[q], quartic[q])))
-        k2 = kappa * kappa
-        shift = (rim2 - rho2) * kappa / (math.sqrt(max(1.0 - k2 * rho2, 0.0))
-                                         + math.sqrt(max(1.0 - k2 * rim2, 0.0)))
-        gain += area[q] * shift
-        caps[q, 0] = kappa
-        caps[q, 1] = rim2
-        gains[t] = gain
+        if curved:
+            gains[t] = _cap(R, weight, rim_weight, P, a, b, q, area, h_i, lens, polar, quartic,
+                            max_bend, caps)
+    gain_i = np.zeros(n)
+    gain_j = np.zeros(n)
+    if curved:
         # the lens goes to the cell of the higher pressure (the wall bulges out of it)
-        gain_i[a] += gain
-        gain_j[b] += gain
+        for t in range(len(on)):
+            gain_i[i[t]] += gains[t]
+            gain_j[j[t]] += gains[t]
     return gain_i - gain_j, off
+
+
+@nb.njit(cache=True, inline="always")
+def _cap(R, weight, rim_weight, P, a, b, q, area, h_i, lens, polar, quartic, max_bend, caps):
+    """cap_pass for the face of pair q between cells a and b: writes its cap into caps,
+    returns its lens."""
+    rho2 = max(R[a] * R[a] - h_i[q] * h_i[q], 0.0)
+    rim = min(rim_weight[a], rim_weight[b])
+    rim2 = rim * rho2 + (1.0 - rim) * area[q] / np.pi
+    laplace = (R[b] - R[a]) / (R[a] * R[b])           # signed like kappa
+    bound = max(max_bend / max(math.sqrt(max(rho2, rim2)), 1e-300), abs(laplace))
+    kappa = min(max(P[a] - P[b], -bound), bound)
+    share = min(weight[a], weight[b])
+    sign = 1.0 if laplace > 0.0 else (-1.0 if laplace < 0.0 else 0.0)
+    gain = (_lens_series(kappa, rho2, area[q], polar[q], quartic[q])
+            + share * (sign * lens[q] - _lens_series(laplace, rho2, area[q], polar[q], quartic[q])))
+    k2 = kappa * kappa
+    shift = (rim2 - rho2) * kappa / (math.sqrt(max(1.0 - k2 * rho2, 0.0))
+                                     + math.sqrt(max(1.0 - k2 * rim2, 0.0)))
+    gain += area[q] * shift
+    caps[q, 0] = kappa
+    caps[q, 1] = rim2
+    return gain
 
 
 @nb.njit(cache=True)
