@@ -76,7 +76,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         ids = np.empty(width, np.int64)
         third = np.empty(width, np.int64)
         slot = np.empty(width, np.int64)
-        lines = np.empty((4, width))
+        lines = np.empty((5, width))
         lo = np.empty(width)
         hi = np.empty(width)
         yx = np.empty(1 + 2 * width + width * (width - 1) // 2)
@@ -88,6 +88,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         qx = np.empty(8 + width)
         qy = np.empty(8 + width)
         mark = np.full(len(indptr) - 1, -1, np.int64)    # which row marked each bubble last
+        line_of = np.empty(len(indptr) - 1, np.int64)    # each third bubble's column of lines
         stamped = np.full(1, -1, np.int64)
         first = part * len(subset) // parts
         last = (part + 1) * len(subset) // parts
@@ -113,7 +114,8 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
             # else from all its third bubbles (the code is inline, not in a function of its
             # own: a call costs ~0.5 us, numba counting references to each array it passes)
             w = _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
-                             indices, mark, stamped, third, lines, slot, gx, gy, S, ids, hide)
+                             indices, mark, stamped, third, lines, slot, gx, gy, S, ids, hide,
+                             geometry, line_of)
             if w < 0:
                 continue                           # one of them hides it alone
             if w > 0:
@@ -138,7 +140,7 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
                 polar[q], quartic[q], sextic = _moments(S, lo, hi, w, arc, rho2)
                 lens[q] = _lens(S, lo, hi, w, arc, rho, kappa, nodes, weights, area[q], polar[q],
                                 quartic[q], sextic)
-                edge_i[q], edge_j[q] = _edges(p, i, j, nx, ny, nz, ids, lo, hi, w)
+                edge_i[q], edge_j[q] = _edges(lines, line_of, ids, lo, hi, w, d)
 
 
 @nb.njit(cache=True, inline="always")
@@ -185,12 +187,13 @@ def _clear(q, c, d, area, h_i, omega_i, omega_j, lens, dist, polar, quartic, edg
 def _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz):
     """Third bubble k's half-plane in the wall's plane: (g1, g2, s) with the wall's
     points z = c n + a u + b v where k has the smaller power at 2 (a, b)·(g1, g2)... as
-    faces._faces: 2 z·e <= |e|² - r_k² + r_i², e = p_k - p_i."""
+    faces._faces: 2 z·e <= |e|² - r_k² + r_i², e = p_k - p_i; and n·e."""
     ex, ey, ez = p[k, 0] - p[i, 0], p[k, 1] - p[i, 1], p[k, 2] - p[i, 2]
     g1 = 2.0 * (ux * ex + uy * ey + uz * ez)
     g2 = 2.0 * (vx * ex + vy * ey + vz * ez)
-    s = ex * ex + ey * ey + ez * ez - r[k] * r[k] + r[i] * r[i] - 2.0 * c * (nx * ex + ny * ey + nz * ez)
-    return g1, g2, s
+    along = nx * ex + ny * ey + nz * ez
+    s = ex * ex + ey * ey + ez * ez - r[k] * r[k] + r[i] * r[i] - 2.0 * c * along
+    return g1, g2, s, along
 
 
 @nb.njit(cache=True, inline="always")
@@ -223,7 +226,7 @@ def _hidden_again(p, r, i, j, c, rho, slack, nx, ny, nz, ux, uy, uz, vx, vy, vz,
         k = hide[h]
         if k < 0:
             break
-        g1, g2, s = _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
+        g1, g2, s, _ = _line(p, r, i, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
         gn = math.sqrt(g1 * g1 + g2 * g2)
         if _misses(s, gn, rho, scale):
             _hidden_by(hide, k)
@@ -236,11 +239,13 @@ def _hidden_again(p, r, i, j, c, rho, slack, nx, ny, nz, ux, uy, uz, vx, vy, vz,
 
 @nb.njit(cache=True, inline="always")
 def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr, indices, mark,
-                 stamped, third, lines, slot, gx, gy, S, ids, hide):
+                 stamped, third, lines, slot, gx, gy, S, ids, hide, geometry, line_of):
     """The lines of the third bubbles that cut the disk of the wall of (i, j) (c, rho, the
     axis n, the plane's basis u, v) into (gx, gy, S, ids), deepest first; returns how many,
     or -1 where one of them hides the wall alone (then it is kept in ``hide``, else
-    ``hide`` is cleared). mark, stamped, third, lines, slot: scratch (decide_faces)."""
+    ``hide`` is cleared). mark, stamped, third, lines, slot: scratch (decide_faces). With
+    ``geometry``, each cutting bubble k's column of ``lines`` in line_of[k]: rows 3 and 4
+    hold 2 |n x e| and n·e there (e = p_k - p_i: _edges)."""
     scale = r[i] + r[j]
     # the third bubbles: row j's members that row i holds (marked with i, once for the
     # run of pairs of one i: the pairs come sorted by i); in order of k, as a merge
@@ -255,9 +260,10 @@ def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
         found += (mark[k] == i) & (k != i) & (k != j)
     # their lines in a loop of arithmetic alone (the compiler vectorises it), tested after
     for e in range(found):
-        g1, g2, s = _line(p, r, i, third[e], c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
+        g1, g2, s, along = _line(p, r, i, third[e], c, nx, ny, nz, ux, uy, uz, vx, vy, vz)
         lines[0, e], lines[1, e], lines[2, e] = g1, g2, s
-        lines[3, e] = math.sqrt(g1 * g1 + g2 * g2)
+        lines[3, e] = math.sqrt(g1 * g1 + g2 * g2)     # 2 |n x e|: g is twice e in the plane
+        lines[4, e] = along
     # those that cut the disk, in order of k ...
     w = 0
     for e in range(found):
@@ -283,5 +289,7 @@ def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
         e = slot[t]
         gn = lines[3, e]
         gx[rank], gy[rank], S[rank], ids[rank] = lines[0, e] / gn, lines[1, e] / gn, dd, third[e]
+        if geometry:
+            line_of[third[e]] = e
     _hidden_by(hide, -1)
     return w

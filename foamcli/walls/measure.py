@@ -183,22 +183,21 @@ def _moments(S, lo, hi, w, arc, rho2):
 
 
 @nb.njit(cache=True)
-def _edges(p, i, j, nx, ny, nz, ids, lo, hi, w):
+def _edges(lines, line_of, ids, lo, hi, w, d):
     """cells.plateau_edges of one face: Σ over its line pieces of length x (the angle of
-    the triangle (i, j, k) at i, at j, less 60°), for the third bubbles k = ids[:w]. Each
-    angle is atan2(|n x e|, n·e) for e from its corner to k: the cross product is the
-    same at i and at j (n is along j - i), and exact where the triangle is flat, where
-    an arccos of the cosine loses half its digits."""
+    the triangle (i, j, k) at i, at j, less 60°), for the third bubbles k = ids[:w], of
+    the pair's distance d. Each angle is atan2(|n x e|, n·e) for e from its corner to k,
+    from the kernel's lines (kernels._third_lines: column line_of[k] holds 2 |n x e| and
+    n·e from i): the cross product is the same at i and at j (n is along j - i), and
+    exact where the triangle is flat, where an arccos of the cosine loses half its
+    digits; from j, n·e is less d."""
     at_i, at_j = 0.0, 0.0
     for l in range(w):
         length = hi[l] - lo[l]
         if length <= 0.0:
             continue
-        k = ids[l]
-        ex, ey, ez = p[k, 0] - p[i, 0], p[k, 1] - p[i, 1], p[k, 2] - p[i, 2]
-        fx, fy, fz = p[k, 0] - p[j, 0], p[k, 1] - p[j, 1], p[k, 2] - p[j, 2]
-        cx, cy, cz = ny * ez - nz * ey, nz * ex - nx * ez, nx * ey - ny * ex
-        cross = math.sqrt(cx * cx + cy * cy + cz * cz)
-        at_i += length * (_atan2(cross, nx * ex + ny * ey + nz * ez) - math.pi / 3.0)
-        at_j += length * (_atan2(cross, -(nx * fx + ny * fy + nz * fz)) - math.pi / 3.0)
+        col = line_of[ids[l]]
+        cross, along = 0.5 * lines[3, col], lines[4, col]
+        at_i += length * (_atan2(cross, along) - math.pi / 3.0)
+        at_j += length * (_atan2(cross, d - along) - math.pi / 3.0)
     return at_i, at_j
