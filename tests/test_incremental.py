@@ -227,12 +227,17 @@ def test_the_kernel_measures_walls_whose_edges_meet_on_their_circle():
     assert np.all(geo.area < 0.95 * np.pi * rho2) and np.all(geo.area > 0.85 * np.pi * rho2)
 
 
-def test_the_kernel_s_cached_hiders_change_no_decision(settling_foam):
+@pytest.mark.parametrize("before", [0, -2], ids=["far-off", "the-step-before"])
+def test_the_kernel_s_cached_hiders_change_no_decision(settling_foam, before):
     """Each pair's last hiding bubbles are tried first (one that hides the wall alone, or
-    up to HIDERS that hide it together): deciding again with the hiders of a decision at
-    other positions gives what deciding afresh gives, weights and geometry alike."""
+    up to HIDERS that hide it together), and a wall visible then takes first only the
+    lines within its face's reach then (VISIBLE): deciding again with the hiders of a
+    decision at other positions (far off, where most reaches are wrong, or the step
+    before, where most hold) gives what deciding afresh gives, to the bit, weights and
+    geometry alike."""
     from foamcli.walls.faces import FACE_RAMP, VISIBILITY_SLACK
-    from foamcli.walls.kernels import FIELDS, LENS_NODES, LENS_WEIGHTS, decide_faces, no_hiders
+    from foamcli.walls.kernels import (FIELDS, LENS_NODES, LENS_WEIGHTS, VISIBLE, decide_faces,
+                                       no_hiders)
     from foamcli.walls.pairs import overlap_graph
     from foamcli.sim.neighbours import NeighbourList
     r, frames = settling_foam
@@ -245,12 +250,13 @@ def test_the_kernel_s_cached_hiders_change_no_decision(settling_foam):
                      True, hiders, *out, LENS_NODES, LENS_WEIGHTS, 8)
         return out
     hiders = no_hiders(len(i))
-    decide(frames[0], hiders)                       # hiders of another state
+    decide(frames[before], hiders)                  # hiders of another state
     assert np.count_nonzero(hiders[:, 0] >= 0) > len(i) // 4
-    assert np.count_nonzero(hiders[:, 1] >= 0) > 0  # some walls hidden only by several together
+    assert np.count_nonzero((hiders[:, 0] >= 0) & (hiders[:, 1] >= 0)) > 0   # hidden by several
+    assert np.count_nonzero(hiders[:, 0] == VISIBLE) > len(i) // 10       # visible, with a reach
     fresh = decide(frames[-1], no_hiders(len(i)))
     for got, want in zip(decide(frames[-1], hiders), fresh):
-        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
 
 
 def test_a_foam_moved_as_a_whole_decides_no_wall_again(settling_foam):

@@ -22,6 +22,8 @@ from .measure import LENS_NODES, LENS_WEIGHTS, _edges, _lens, _moments, _solid_a
 from .region import _boundary, _meets, _prune
 
 HIDERS = 4                   # bubbles kept per pair that together hid its wall (_meets' first round)
+VISIBLE = -2                 # hiders[q, 0] of a wall visible when last decided: [q, 1] holds its reach
+REACH_ROOM = 0.05            # ... its face's last reach, and this share more (decide_faces)
 FIELDS = ("area", "h_i", "omega_i", "omega_j", "lens", "d", "polar", "quartic", "edge_i",
           "edge_j")
 
@@ -90,6 +92,8 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
         mark = np.full(len(indptr) - 1, -1, np.int64)    # which row marked each bubble last
         line_of = np.empty(len(indptr) - 1, np.int64)    # each third bubble's column of lines
         stamped = np.full(1, -1, np.int64)
+        bound_f = np.empty(1, np.float32)             # a reach, kept in a hiders' int32
+        bound_i = bound_f.view(np.int32)
         first = part * len(subset) // parts
         last = (part + 1) * len(subset) // parts
         for t in range(first, last):
@@ -112,20 +116,43 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
                                               vx, vy, vz, hide, gx, gy, S, ids, yx, yy):
                 continue
             # else from all its third bubbles (the code is inline, not in a function of its
-            # own: a call costs ~0.5 us, numba counting references to each array it passes)
-            w = _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
-                             indices, mark, stamped, third, lines, slot, gx, gy, S, ids, hide,
-                             geometry, line_of)
-            if w < 0:
-                continue                           # one of them hides it alone
-            if w > 0:
-                empty = _meets(gx, gy, S, w, rho, tol, yx, yy)
-                if empty > 0:                      # the deepest `empty` lines leave nothing
-                    if empty <= len(hide):
-                        for h in range(empty):
-                            hide[h] = ids[h]
-                    continue
-            w = _prune(gx, gy, S, ids, w, rho, tol, px, py, qx, qy)    # the lines that bound it
+            # own: a call costs ~0.5 us, numba counting references to each array it passes).
+            # A wall visible when last decided takes, first, only the lines nearer its
+            # disk's centre than its face then reached, and REACH_ROOM more (sorting all
+            # ~26 that cut a moving foam's visible wall was a third of deciding it): where
+            # the face they leave reaches less far, every line left out misses it, and
+            # _prune would have stopped before them (the same lines, the same bits); else
+            # all of them, again
+            bound = rho
+            if hide[0] == VISIBLE:
+                bound_i[0] = hide[1]
+                bound = min(rho, np.float64(bound_f[0]))
+            hidden = False
+            reach2 = -1.0
+            while True:
+                w = _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
+                                 indices, mark, stamped, third, lines, slot, gx, gy, S, ids,
+                                 hide, geometry, line_of, bound)
+                if w < 0:
+                    hidden = True                  # one of them hides it alone
+                    break
+                if w > 0:
+                    empty = _meets(gx, gy, S, w, rho, tol, yx, yy)
+                    if empty > 0:                  # the deepest `empty` lines leave nothing
+                        if empty <= len(hide):
+                            for h in range(empty):
+                                hide[h] = ids[h]
+                        hidden = True
+                        break
+                w, reach2 = _prune(gx, gy, S, ids, w, rho, tol, px, py, qx, qy)   # those that bound it
+                if bound >= rho or (reach2 >= 0.0 and math.sqrt(reach2) * (1.0 + 1e-9) + tol < bound):
+                    break
+                bound = rho
+            if hidden:
+                continue
+            if reach2 >= 0.0:
+                bound_f[0] = math.sqrt(reach2) * (1.0 + REACH_ROOM) + 2.0 * tol
+                hide[0], hide[1] = VISIBLE, bound_i[0]
             arc = _boundary(gx, gy, S, w, rho, tol, lo, hi, starts, ends)
             covered = 0.5 * rho2 * arc
             for l in range(w):
@@ -239,13 +266,14 @@ def _hidden_again(p, r, i, j, c, rho, slack, nx, ny, nz, ux, uy, uz, vx, vy, vz,
 
 @nb.njit(cache=True, inline="always")
 def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr, indices, mark,
-                 stamped, third, lines, slot, gx, gy, S, ids, hide, geometry, line_of):
+                 stamped, third, lines, slot, gx, gy, S, ids, hide, geometry, line_of, bound):
     """The lines of the third bubbles that cut the disk of the wall of (i, j) (c, rho, the
     axis n, the plane's basis u, v) into (gx, gy, S, ids), deepest first; returns how many,
     or -1 where one of them hides the wall alone (then it is kept in ``hide``, else
     ``hide`` is cleared). mark, stamped, third, lines, slot: scratch (decide_faces). With
     ``geometry``, each cutting bubble k's column of ``lines`` in line_of[k]: rows 3 and 4
-    hold 2 |n x e| and n·e there (e = p_k - p_i: _edges)."""
+    hold 2 |n x e| and n·e there (e = p_k - p_i: _edges). Only lines nearer the centre
+    than ``bound`` (<= rho) are kept, the deepest of those that cut the disk."""
     scale = r[i] + r[j]
     # the third bubbles: row j's members that row i holds (marked with i, once for the
     # run of pairs of one i: the pairs come sorted by i); in order of k, as a merge
@@ -276,7 +304,7 @@ def _third_lines(p, r, i, j, c, rho, nx, ny, nz, ux, uy, uz, vx, vy, vz, indptr,
         # where k is on the line through i and j, beyond (gn = 0 there: the prange body
         # divides in numpy's error model, inf, not an exception, and the test drops it)
         lines[2, w], slot[w] = dd, e
-        w += (dd < rho) & (gn >= 1e-12 * scale)
+        w += (dd < bound) & (gn >= 1e-12 * scale)
     # ... then sorted deepest first, stable, by rank: a branch-free count the compiler
     # vectorises (~26 lines cut a moving foam's visible wall: an insertion sort of four
     # arrays, its branches unpredictable, was a sixth of the kernel)

@@ -69,15 +69,17 @@ def _meets(gx, gy, S, w, rho, tol, yx, yy):
 @nb.njit(cache=True)
 def _prune(gx, gy, S, ids, w, rho, keep, px, py, qx, qy):
     """The lines of (gx, gy, S, ids)[:w] that bound the region, moved to the front in
-    their order; returns how many. The region within the octagon circumscribing the disk is
-    clipped by each line in turn (a convex polygon, Sutherland-Hodgman); a line whose
+    their order; returns how many, and the squared distance of the clipped polygon's
+    farthest vertex from the disk's centre (-1 where it was clipped away). The region
+    within the octagon circumscribing the disk is clipped by each line in turn (a convex
+    polygon, Sutherland-Hodgman; the lines are sorted deepest first, so that a line as
+    far as the polygon's farthest vertex, and every line after it, misses it); a line whose
     slack exceeds ``keep`` at every vertex left does not touch it, and a convex region is
     the intersection of the half-planes that touch it, so within the disk nothing it
     decides or measures changes without that line (its cap on the circle lies in the
     others'). Where the polygon is clipped away (a region left within the tolerance
-    only), all lines stay. px, py, qx, qy: scratch of at least 8 + w."""
-    if w <= 3:
-        return w
+    only), all lines stay, as they do where there are 3 or fewer. px, py, qx, qy: scratch
+    of at least 8 + w."""
     reach = rho / math.cos(math.pi / 8.0)
     count = 8
     for v in range(8):
@@ -100,12 +102,14 @@ def _prune(gx, gy, S, ids, w, rho, keep, px, py, qx, qy):
                 qx[out], qy[out] = px[v] + f * (px[u] - px[v]), py[v] + f * (py[u] - py[v])
                 out += 1
         if out == 0:
-            return w
+            return w, -1.0
         reach2 = 0.0
         for v in range(out):
             px[v], py[v] = qx[v], qy[v]
             reach2 = max(reach2, qx[v] * qx[v] + qy[v] * qy[v])
         count = out
+    if w <= 3:
+        return w, reach2
     kept = 0
     far = math.sqrt(reach2) + keep
     for l in range(w):
@@ -119,7 +123,7 @@ def _prune(gx, gy, S, ids, w, rho, keep, px, py, qx, qy):
         if touches:
             gx[kept], gy[kept], S[kept], ids[kept] = gx[l], gy[l], S[l], ids[l]
             kept += 1
-    return kept
+    return kept, reach2
 
 
 @nb.njit(cache=True)
