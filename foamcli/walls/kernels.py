@@ -63,7 +63,8 @@ def decide_faces(p, r, pi, pj, subset, indptr, indices, slack, face_ramp, geomet
     indexed like the pairs: the bubbles that hid each pair's wall when it was last
     decided (-1 padded: none), tried first, and updated: most overlapping pairs are
     hidden, by one bubble or by a few together, and mostly by the same from one step to
-    the next. Each thread works through its share of the pairs
+    the next; a wall then visible has VISIBLE and its face's reach instead (the lines
+    sorted first, below). Each thread works through its share of the pairs
     with scratch arrays of its own, sized by the graph's widest row. nodes, weights: the
     Gauss-Legendre rule of the lens integral; parts: how many shares to deal out (a few
     per thread)."""
