@@ -382,6 +382,10 @@ def _render(args, cwd, preexec_fn=default_sigint):
                             preexec_fn=preexec_fn)
 
 
+def _finished(out):
+    return [f for f in os.listdir(out) if ".part-" not in f]
+
+
 @pytest.fixture(scope="module")
 def reference_frames(tmp_path_factory):
     d = tmp_path_factory.mktemp("reference")
@@ -402,12 +406,13 @@ def test_interrupted_png_render_resumes_byte_identical(reference_frames, tmp_pat
         out = tmp_path / f"case{case}"
         out.mkdir()
         proc = _render([scene, "-o", out / "f_###.png"], tmp_path)
-        # some frames written, then a random moment while later ones are drawn and saved
-        wait_until(lambda: len(os.listdir(out)) >= 5, proc)
+        # five frames finished (a frame still being written, under its .part- name, is not
+        # one), then a random moment while later ones are drawn and saved
+        wait_until(lambda: len(_finished(out)) >= 5, proc)
         time.sleep(rng.uniform(0.0, 0.3))
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=120)
-        finals = [f for f in os.listdir(out) if ".part-" not in f]
+        finals = _finished(out)
         assert 5 <= len(finals) < LONG_FRAMES, "the signal did not land mid-render"
         for f in finals:                          # nothing truncated under a final name
             assert (out / f).read_bytes() == want[f]
