@@ -278,7 +278,9 @@ def test_a_foam_moved_as_a_whole_decides_no_wall_again(settling_foam):
         i, j, w = finder.springs(moved, alive)
         np.testing.assert_array_equal(i, i0)
         np.testing.assert_array_equal(j, j0)
-        np.testing.assert_allclose(w, w0, rtol=0, atol=1e-12)
+        # the squeezed springs' weights are smoothsteps of their lengths (~100 per metre
+        # here), and positions shifted by up to ~40 m carry ~40 x 2.2e-16 m of rounding
+        np.testing.assert_allclose(w, w0, rtol=0, atol=1e-11)
         np.testing.assert_allclose(finder.frame[0], rotation, atol=1e-9)
     assert finder.visibility_evaluations == decided
     assert finder.neighbours.list_builds == 1 and finder.neighbours.relists == 0
