@@ -228,6 +228,32 @@ def test_overlaps_stay_exact_while_only_pairs_near_touching_are_rechecked():
     assert finder.list_builds == 1
 
 
+def test_a_pair_that_went_is_checked_again_when_its_bubble_jumps_back():
+    """A pair that stopped overlapping (its flag changed since the full pass), then its
+    bubble jumps most of the way back in one call: it overlaps again, though its bubble is
+    now nearer the pass than when it went. The window of pairs checked again is the
+    farthest drift of any call since the pass, not the present one."""
+    rng = np.random.default_rng(8)
+    p = rng.uniform(-0.2, 0.2, (200, 3))
+    r = rng.uniform(0.03, 0.05, 200)
+    alive = np.ones(200, bool)
+    i, j = brute_force_overlaps(p, r)
+    gap = np.linalg.norm(p[j] - p[i], axis=1) - r[i] - r[j]
+    q = np.argmax(np.where(gap < 0, gap, -np.inf))         # the shallowest overlap
+    assert -1e-4 < gap[q] < 0
+    finder = NeighbourList(r)
+    finder.overlapping(p, alive)
+    unit = (p[j[q]] - p[i[q]]) / np.linalg.norm(p[j[q]] - p[i[q]])
+    for shift in (1.5 * abs(gap[q]), 0.1 * abs(gap[q])):  # apart, then back: overlapping
+        moved = p.copy()
+        moved[j[q]] += shift * unit
+        got = set(zip(*finder.overlapping(moved, alive)))
+        assert got == set(zip(*brute_force_overlaps(moved, r)))
+        assert ((i[q], j[q]) in got) == (shift < abs(gap[q]))
+        assert finder.last_change is not None and len(finder.last_change[0]) == 1
+    assert finder.list_builds == 1
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_visible_walls_agree_with_dense_sampling(seed):
     rng = np.random.default_rng(seed)

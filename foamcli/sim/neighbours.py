@@ -28,6 +28,7 @@ class _OverlapPass:
     near: np.ndarray             # candidates within the margin of touching, nearest first
     slack: np.ndarray            # their |gap| then
     pairs: tuple                 # the overlapping pairs (i, j)
+    drift2: float = 0.0          # the farthest squared drift of any call since
 
 
 class NeighbourList:
@@ -47,6 +48,8 @@ class NeighbourList:
         self._shares = None          # the last whole list's pairs by share of its search
         self.list_builds = 0         # whole lists made
         self.relists = 0             # lists with some bubbles' pairs made again
+        self.last_change = None      # the pairs (i, j) that came or went in the last
+                                     # overlapping call (None: not known, a full pass)
 
     def candidates(self, p: np.ndarray, alive: np.ndarray, radii: np.ndarray | None = None):
         """Candidate pairs (i < j) of alive bubbles within r_i + r_j + skin, sorted.
@@ -95,7 +98,10 @@ class NeighbourList:
 
         Exact every call, but cheap while a foam rests: after a full pass, only candidates
         within OVERLAP_MARGIN of touching can change until some bubble has drifted half of
-        it, and of those only the ones whose gap was under twice the farthest drift since.
+        it, and of those only the ones whose gap was under twice the farthest drift since
+        (of any call since: a pair that came or went, its bubble then back nearer the
+        pass, is checked again).
+        The pairs that came or went since the last call are left in ``last_change``.
         """
         r = self.r if radii is None else np.asarray(radii, dtype=float)
         i, j = self.candidates(p, alive, r)
@@ -109,14 +115,18 @@ class NeighbourList:
             order = np.argsort(slack)                            # nearest to touching first
             self._overlap = _OverlapPass(self._cand, p.copy(), r.copy(), keep, near[order],
                                          slack[order], (ki, kj))
+            self.last_change = None
             return self._overlap.pairs
         # a gap changes by at most the two ends' drifts
-        k = int(np.searchsorted(ov.slack, 2.0 * np.sqrt(drift2), side="right"))
+        ov.drift2 = max(ov.drift2, drift2)
+        k = int(np.searchsorted(ov.slack, 2.0 * np.sqrt(ov.drift2), side="right"))
         near = ov.near[:k]
         now = np.sum((p[j[near]] - p[i[near]]) ** 2, axis=1) < (r[i[near]] + r[j[near]]) ** 2
-        if not np.array_equal(now, ov.keep[near]):
+        flipped = near[now != ov.keep[near]]
+        if len(flipped):
             ov.keep[near] = now
             ov.pairs = (i[ov.keep], j[ov.keep])
+        self.last_change = (i[flipped], j[flipped])
         return ov.pairs
 
 
