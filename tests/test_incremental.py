@@ -292,6 +292,50 @@ def test_a_foam_moved_as_a_whole_decides_no_wall_again(settling_foam):
     assert finder.visibility_evaluations == decided + 1
 
 
+def test_a_pair_that_comes_and_goes_keeps_the_finder_s_pairs(settling_foam):
+    """A pair at the edge of touching that stops overlapping and then overlaps again (a
+    settled foam's creep, in every fourth step at 100,000 bubbles) stays among the
+    walls rule's pairs (ContactFinder._kept_pairs): no pair array is laid out again, the
+    walls around it are decided again, and the springs, their weights and the cells are a
+    fresh finder's. The thesis's rule springs every overlapping pair: its pairs are the
+    overlapping ones, exactly."""
+    from foamcli.sim.neighbours import NeighbourList
+    r, frames = settling_foam
+    p, alive = frames[-1], np.ones(len(r), bool)
+    i, j = NeighbourList(r).overlapping(p, alive)
+    gap = np.linalg.norm(p[j] - p[i], axis=1) - r[i] - r[j]
+    q = np.argmax(np.where(gap < 0, gap, -np.inf))         # the shallowest overlap
+    assert -0.01 * r.min() < gap[q] < 0                    # within the neighbours' margin
+    a, b = i[q], j[q]
+    apart = p.copy()
+    apart[b] += 1.5 * abs(gap[q]) * (p[b] - p[a]) / np.linalg.norm(p[b] - p[a])
+    finder = ContactFinder(r, with_geometry=True)
+    finder.springs(p, alive)
+    key, decided = finder._vis_pairs, finder.visibility_evaluations
+    thesis = ContactFinder(r, rule="overlap")
+    for at, overlapping in ((apart, False), (p, True)):
+        got = finder.springs(at, alive)
+        assert finder._vis_pairs is key                     # kept, not laid out again
+        fresh = ContactFinder(r, with_geometry=True)
+        for x, y in zip(got, fresh.springs(at, alive)):
+            np.testing.assert_array_equal(x, y)
+        if not overlapping:                                 # kept, but no spring
+            assert a * len(r) + b not in set(got[0] * len(r) + got[1])
+        # apart: the first cells, made whole; back: patched, the enclosed cells' pressures
+        # held (test_cells_are_patched_where_a_few_walls_changed), a fresh solve's within
+        # a small share of a cell
+        got_v, want_v = finder.cells(r, alive).volume, fresh.cells(r, alive).volume
+        if overlapping:
+            assert np.abs(got_v - want_v).max() < 1e-4 * (4 / 3 * np.pi * r.min() ** 3)
+        else:
+            np.testing.assert_array_equal(got_v, want_v)
+        ti, tj, _ = thesis.springs(at, alive)
+        assert (a * len(r) + b in ti * len(r) + tj) == overlapping
+        assert set(zip(ti, tj)) == set(zip(*NeighbourList(r).overlapping(at, alive)))
+    assert finder.visibility_evaluations == decided + 2
+    assert finder.neighbours.list_builds == 1
+
+
 def test_a_bubble_falling_away_does_not_move_the_foam_s_frame(settling_foam):
     """A bubble that fell away from the foam falls on its own, faster than the foam. A
     least-squares fit of the motion over every bubble was dragged by it (by 1/n of its
@@ -506,7 +550,7 @@ def test_cells_are_patched_where_a_few_walls_changed(settling_foam):
         changed = finder._patched + np.count_nonzero(finder._touched)
         got = finder.cells(r, alive)
         i, j = finder._vis_source
-        overlapping = np.diff(finder._graph_of(finder._vis_pairs, i, j)[1]) > 0
+        overlapping = finder._bubbles_in_pairs()
         if finder._patched == 0:                      # made whole again
             assert changed > PATCH_SHARE * len(r)
             break

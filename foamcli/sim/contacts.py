@@ -55,7 +55,9 @@ class ContactFinder:
         self._geometry = None        # FaceGeometry of the pairs decided (with_geometry)
         self._vis_pairs = None       # the pairs decided, as keys i * n + j
         self._weights = None         # their face weights
-        self._vis_source = None      # the overlap arrays they were decided for
+        self._vis_source = None      # the pair arrays (i, j) they were decided for (_kept_pairs)
+        self._overlaps = None        # the overlapping pairs at the last call (NeighbourList)
+        self._in_pairs = None        # (overlaps, (n,) bool): the bubbles in one of them
         self._springs_of = None      # the SpringSet of those weights
         self._graph = None           # (pair keys, indptr, indices, pair): the overlap graph's rows
         self._hiders = None          # each pair's last hiding bubbles (walls/kernels.py) ...
@@ -95,12 +97,12 @@ class ContactFinder:
         r = self.r if radii is None else np.asarray(radii, dtype=float)
         self.stiffening = None
         p = self._body(p, alive)
-        pairs = self.neighbours.overlapping(p, alive, r)
+        pairs, flipped = self._kept_pairs(self.neighbours.overlapping(p, alive, r))
         i, j = pairs
         if len(i) == 0 or (self.rule == "overlap" and not self.with_geometry):
             return i, j, np.ones(len(i))
         n = len(self.r)
-        # overlapping() hands back the very same arrays while the overlaps are unchanged
+        # the very same arrays while the pairs are unchanged (_kept_pairs)
         key = self._vis_pairs if pairs is self._vis_source else i * n + j
         self._vis_source = pairs
         need = None                                     # the pairs decided again, if any
@@ -118,6 +120,8 @@ class ContactFinder:
             dirty = np.sum((p - self._vis_p) ** 2, axis=1) > tau * tau
             if r is not self._vis_r:
                 dirty |= np.abs(r - self._vis_r) > tau
+            if flipped is not None:
+                dirty[flipped] = True                  # pairs kept that came or went
             old_key, old_weight = self._vis_pairs, self._weights
             if key is old_key or np.array_equal(key, old_key):
                 # the same pairs in new arrays (the neighbour list relisted a bubble: one
@@ -176,6 +180,49 @@ class ContactFinder:
         springs = self._springs_of.at(p)           # lengths alone: the foam's own frame will do
         self.stiffening = self._springs_of.stiffening
         return springs
+
+    def _kept_pairs(self, overlaps):
+        """The pairs to decide, for the overlapping pairs ``overlaps`` (NeighbourList:
+        the same arrays while they are unchanged), and the bubbles of the pairs that came
+        or went since the last call (None: none, or the pairs made again).
+
+        Walls rule: a pair that stops overlapping stays among the pairs, decided again
+        (no face: it has no spring, and cuts no wall), and one that overlaps again is
+        decided again in its old place; only a pair new to them makes the pairs again,
+        as any change did before. In a large settled foam a few pairs at the edge of
+        touching come and go as the bubbles creep, in every fourth step at 100,000
+        bubbles, and each change laid out every pair's arrays, the overlap graph, the
+        spring set and the cells again: ~0.5 s a time where a step takes ~0.35 s. The
+        pairs only grow, until a pair new to them or a whole overlap pass (a foam that
+        moves) makes them again: what is always among them is every pair that overlaps."""
+        last, self._overlaps = self._overlaps, overlaps
+        source = self._vis_source
+        if source is None or overlaps is last:
+            return (overlaps if source is None else source), None
+        if self.rule != "walls" or last is None or not len(last[0]) or not len(overlaps[0]):
+            return overlaps, None              # (no pairs: springs kept no state for them)
+        change = self.neighbours.last_change
+        if change is None:                     # a whole pass: equal pairs in new arrays?
+            if all(np.array_equal(a, b) for a, b in zip(overlaps, last)):
+                return source, None
+            return overlaps, None
+        ci, cj = change
+        n = len(self.r)
+        key = ci * n + cj
+        at = np.minimum(np.searchsorted(self._vis_pairs, key), len(self._vis_pairs) - 1)
+        if len(self._vis_pairs) == 0 or not np.array_equal(self._vis_pairs[at], key):
+            return overlaps, None              # a pair new to them
+        return source, np.concatenate([ci, cj])
+
+    def _bubbles_in_pairs(self) -> np.ndarray:
+        """(n,) bool: the bubbles that overlap another now (cells: one that does, with
+        no face, has no cell), kept while the overlapping pairs stay."""
+        if self._in_pairs is None or self._in_pairs[0] is not self._overlaps:
+            inside = np.zeros(len(self.r), bool)
+            inside[self._overlaps[0]] = True
+            inside[self._overlaps[1]] = True
+            self._in_pairs = (self._overlaps, inside)
+        return self._in_pairs[1]
 
     def _body(self, p: np.ndarray, alive: np.ndarray) -> np.ndarray:
         """Positions p (n, 3) in the foam's own frame: p less its rigid motion.
@@ -260,7 +307,7 @@ class ContactFinder:
             g = self._geometry
             faced = np.flatnonzero(g.area > 0.0)
             ends = i.take(faced), j.take(faced)
-            overlapping = np.diff(self._graph_of(self._vis_pairs, i, j)[1]) > 0
+            overlapping = self._bubbles_in_pairs()
             if self._can_patch(cached, alive, faced):
                 made = patch_cells(cached.cells, self._vis_r, alive, g, self._touched,
                                    overlapping, ends)
