@@ -200,7 +200,7 @@ class ContactFinder:
         if source is None or overlaps is last:
             return (overlaps if source is None else source), None
         if self.rule != "walls" or last is None or not len(last[0]) or not len(overlaps[0]):
-            return overlaps, None              # (no pairs: springs kept no state for them)
+            return overlaps, None              # (a call with no pairs records none: stale)
         change = self.neighbours.last_change
         if change is None:                     # a whole pass: equal pairs in new arrays?
             if all(np.array_equal(a, b) for a, b in zip(overlaps, last)):
