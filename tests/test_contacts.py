@@ -228,6 +228,25 @@ def test_overlaps_stay_exact_while_only_pairs_near_touching_are_rechecked():
     assert finder.list_builds == 1
 
 
+def test_pairs_that_came_and_went_are_moved_in_place_as_a_mask_would():
+    """neighbours._changed_pairs: random candidates, a random half overlapping, then a
+    few dozen of them changed both ways at once (some in the same row, the first and the
+    last among them): the pairs it gives are those the mask of the new flags gives."""
+    from foamcli.sim.neighbours import _changed_pairs
+    rng = np.random.default_rng(5)
+    i, j = np.triu_indices(60, 1)
+    keep = rng.random(len(i)) < 0.5
+    for _ in range(20):
+        flip = np.unique(np.concatenate([rng.choice(len(i), 40), [0, len(i) - 1]]))
+        new = keep.copy()
+        new[flip] = ~new[flip]
+        got = _changed_pairs((i[keep], j[keep]), i[flip], j[flip], new[flip])
+        np.testing.assert_array_equal(got[0], i[new])
+        np.testing.assert_array_equal(got[1], j[new])
+        assert new[flip].any() and (~new[flip]).any()
+        keep = new
+
+
 def test_a_pair_that_went_is_checked_again_when_its_bubble_jumps_back():
     """A pair that stopped overlapping (its flag changed since the full pass), then its
     bubble jumps most of the way back in one call: it overlaps again, though its bubble is
@@ -247,10 +266,18 @@ def test_a_pair_that_went_is_checked_again_when_its_bubble_jumps_back():
     for shift in (1.5 * abs(gap[q]), 0.1 * abs(gap[q])):  # apart, then back: overlapping
         moved = p.copy()
         moved[j[q]] += shift * unit
-        got = set(zip(*finder.overlapping(moved, alive)))
-        assert got == set(zip(*brute_force_overlaps(moved, r)))
-        assert ((i[q], j[q]) in got) == (shift < abs(gap[q]))
+        pairs = finder.overlapping(moved, alive)
+        for got, want in zip(pairs, brute_force_overlaps(moved, r)):
+            np.testing.assert_array_equal(got, want)         # sorted, as a full pass gives
+        assert ((i[q], j[q]) in set(zip(*pairs))) == (shift < abs(gap[q]))
         assert finder.last_change is not None and len(finder.last_change[0]) == 1
+    # many at once: the foam spread out and drawn in again, each within the margin
+    for scale in (1.0 + 1e-3, 1.0 - 1e-3, 1.0 + 5e-4):
+        moved = p * scale
+        pairs = finder.overlapping(moved, alive)
+        for got, want in zip(pairs, brute_force_overlaps(moved, r)):
+            np.testing.assert_array_equal(got, want)
+        assert len(finder.last_change[0]) > 1
     assert finder.list_builds == 1
 
 

@@ -16,6 +16,7 @@ from .grid import overlap_pass, pairs_within, relisted, search_shares
 SKIN = 0.3                   # Verlet skin, in units of the largest radius
 RELIST_FRACTION = 0.1        # more bubbles than this share moving a third of it: a new list
 OVERLAP_MARGIN = 0.05        # x min radius: pairs this near touching are re-checked every step
+FEW_CHANGES = 64             # pairs that came or went in a call, moved in place up to this many
 
 
 @dataclass
@@ -27,6 +28,7 @@ class _OverlapPass:
     keep: np.ndarray             # (c,) bool: overlapping now
     near: np.ndarray             # candidates within the margin of touching, nearest first
     slack: np.ndarray            # their |gap| then
+    was: np.ndarray              # ... and whether they overlapped then
     pairs: tuple                 # the overlapping pairs (i, j)
     drift2: float = 0.0          # the farthest squared drift of any call since
 
@@ -107,27 +109,64 @@ class NeighbourList:
         i, j = self.candidates(p, alive, r)
         margin = OVERLAP_MARGIN * float(r.min()) if len(r) else 0.0
         ov = self._overlap
-        drift2 = (np.max(_drift2(p, ov.p, r, ov.r), initial=0.0)
-                  if ov is not None and ov.candidates is self._cand else np.inf)
+        each2 = (_drift2(p, ov.p, r, ov.r) if ov is not None and ov.candidates is self._cand
+                 else None)
+        drift2 = np.max(each2, initial=0.0) if each2 is not None else np.inf
         if drift2 > (0.5 * margin) ** 2:
             self._overlap = ov = None                  # the old pass can go first
             keep, ki, kj, near, slack = overlap_pass(p, r, i, j, margin)
             order = np.argsort(slack)                            # nearest to touching first
-            self._overlap = _OverlapPass(self._cand, p.copy(), r.copy(), keep, near[order],
-                                         slack[order], (ki, kj))
+            near = near[order]
+            self._overlap = _OverlapPass(self._cand, p.copy(), r.copy(), keep, near,
+                                         slack[order], keep[near], (ki, kj))
             self.last_change = None
             return self._overlap.pairs
-        # a gap changes by at most the two ends' drifts
+        # a gap changes by at most the two ends' drifts: within twice the farthest, the
+        # pairs whose own two reach their slack are measured, the others are as they were
         ov.drift2 = max(ov.drift2, drift2)
         k = int(np.searchsorted(ov.slack, 2.0 * np.sqrt(ov.drift2), side="right"))
         near = ov.near[:k]
-        now = np.sum((p[j[near]] - p[i[near]]) ** 2, axis=1) < (r[i[near]] + r[j[near]]) ** 2
-        flipped = near[now != ov.keep[near]]
+        drift = np.sqrt(each2)
+        a, b = i.take(near), j.take(near)
+        reach = ov.slack[:k] <= drift.take(a) + drift.take(b)
+        now = ov.was[:k].copy()
+        a, b = a[reach], b[reach]
+        now[reach] = np.sum((p[b] - p[a]) ** 2, axis=1) < (r[a] + r[b]) ** 2
+        changed = now != ov.keep[near]
+        flipped = near[changed]
         if len(flipped):
             ov.keep[near] = now
-            ov.pairs = (i[ov.keep], j[ov.keep])
+            if len(flipped) <= FEW_CHANGES:
+                ov.pairs = _changed_pairs(ov.pairs, i[flipped], j[flipped], now[changed])
+            else:
+                ov.pairs = (i[ov.keep], j[ov.keep])
         self.last_change = (i[flipped], j[flipped])
         return ov.pairs
+
+
+def _changed_pairs(pairs, ci, cj, came):
+    """The sorted pairs (i, j) with the pairs (ci, cj) that ``came`` put in and the
+    others taken out, each found by binary search and the arrays copied once, in pieces
+    (a mask of every candidate took ~70 ms at 100,000 bubbles; np.insert and np.delete
+    mask too)."""
+    i, j = pairs
+    lo, hi = np.searchsorted(i, ci, "left"), np.searchsorted(i, ci, "right")
+    at = [int(a + np.searchsorted(j[a:b], c)) for a, b, c in zip(lo, hi, cj)]
+    # by place in the old arrays; a pair put in before the one taken out at its place
+    events = sorted((x, not c, a, b) for x, c, a, b in zip(at, came, ci, cj))
+    out = []
+    for old in (i, j):
+        pieces, start = [], 0
+        for x, gone, a, b in events:
+            pieces.append(old[start:x])
+            if gone:
+                start = x + 1
+            else:
+                pieces.append(np.array([a if old is i else b], old.dtype))
+                start = x
+        pieces.append(old[start:])
+        out.append(np.concatenate(pieces))
+    return out[0], out[1]
 
 
 def _drift2(p, p_ref, r, r_ref, grown_only: bool = False) -> np.ndarray:
