@@ -441,6 +441,24 @@ def test_new_face_weights_keep_the_spring_arrays_while_no_face_comes_or_goes():
         assert made[0] is not before[0] and len(made[0]) < len(before[0])
         for a, b in zip(made, fresh):
             np.testing.assert_array_equal(a, b)
+        # the same, the weights written in place, the old ones handed over (the finder's
+        # way): the soft pairs are kept while none of the changed became or stopped being soft
+        own = SpringSet(r, i, j, face.copy())
+        own.at(q)
+        soft = np.sort(rng.choice(np.flatnonzero(face < 1.0), 20, replace=False))
+        was = own.face[soft].copy()
+        own.face[soft] *= 0.5                                  # soft still
+        kept = own.with_faces(own.face, soft, was)
+        assert kept.soft is own.soft
+        for a, b in zip(kept.at(q), SpringSet(r, i, j, own.face.copy()).at(q)):
+            np.testing.assert_array_equal(a, b)
+        was = kept.face[changed[:3]].copy()
+        kept.face[changed[:3]] = 1.0                           # three faces grow in full
+        made = kept.with_faces(kept.face, changed[:3], was)
+        fresh_set = SpringSet(r, i, j, kept.face.copy())
+        np.testing.assert_array_equal(made.soft, fresh_set.soft)
+        for a, b in zip(made.at(q), fresh_set.at(q)):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_grown_foam_comes_to_rest():

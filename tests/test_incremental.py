@@ -259,6 +259,51 @@ def test_the_kernel_s_cached_hiders_change_no_decision(settling_foam, before):
         np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))
 
 
+def test_walls_beyond_a_creeping_bubble_s_reach_are_not_decided_again(settling_foam, monkeypatch):
+    """A few bubbles creeping past the reuse distance: only the walls they may change are
+    decided again (kernels.changed_walls: not the visible walls of two unmoved bubbles
+    whose moved third bubbles lie beyond their face's last reach), and every weight and
+    every field of the faces' geometry is, to the bit, what deciding all walls afresh at
+    the same references gives."""
+    import foamcli.sim.contacts as contacts
+    from foamcli.walls.kernels import FIELDS, VISIBLE, decide, no_hiders
+    from foamcli.walls.pairs import overlap_graph
+    r, frames = settling_foam
+    p = frames[-1].copy()
+    alive = np.ones(len(r), bool)
+    finder = ContactFinder(r, with_geometry=True)
+    finder.springs(p, alive)
+    sifted = []
+
+    def counted(p_, r_, i_, j_, need, graph, hiders, moved, *was):
+        kept = real(p_, r_, i_, j_, need, graph, hiders, moved, *was)
+        clean_visible = need[(hiders[need, 0] == VISIBLE) & ~moved[i_[need]] & ~moved[j_[need]]]
+        sifted.append((len(clean_visible), len(np.intersect1d(kept, clean_visible))))
+        return kept
+    real = contacts.changed_walls
+    monkeypatch.setattr(contacts, "changed_walls", counted)
+    rng = np.random.default_rng(11)
+    tau = REUSE_DISTANCE * r.min()
+    for _ in range(12):
+        moved = rng.choice(len(r), 4, replace=False)          # creeping: 2-3x the reuse distance
+        p[moved] += rng.normal(0.0, 1.5 * tau, (4, 3))
+        finder.springs(p, alive)
+        i, j = finder._vis_source
+        indptr, indices = overlap_graph(i, j, len(r))
+        weight = np.empty(len(i))
+        geometry = type(finder._geometry).unset(len(i))
+        decide(finder._vis_p, finder._vis_r, i, j, indptr, indices, np.arange(len(i)),
+               no_hiders(len(i)), weight, geometry)
+        np.testing.assert_array_equal(finder._weights.view(np.int64), weight.view(np.int64))
+        for field in FIELDS:
+            np.testing.assert_array_equal(getattr(finder._geometry, field).view(np.int64),
+                                          getattr(geometry, field).view(np.int64), err_msg=field)
+    clean, kept = np.sum(sifted, axis=0)
+    assert len(sifted) >= 10
+    assert kept < clean // 2            # most such walls left as they are ...
+    assert kept > 0                     # ... but not those a moved bubble reaches
+
+
 def test_a_foam_moved_as_a_whole_decides_no_wall_again(settling_foam):
     """Reuse is judged in the foam's own frame: translated by metres and turned by a large
     angle, a foam gives the same springs and weights and decides no wall again."""

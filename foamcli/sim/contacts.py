@@ -18,7 +18,7 @@ import numpy as np
 
 from ..walls.cellpass import moved_volume
 from ..walls.cells import Cells, FaceGeometry, cells, patch_cells
-from ..walls.kernels import decide, no_hiders
+from ..walls.kernels import changed_walls, decide, no_hiders
 from ..walls.pairs import match_sorted, overlap_graph, pairs_around
 from .neighbours import NeighbourList
 from .rigid import fit_foam_motion, frame_offsets
@@ -106,6 +106,7 @@ class ContactFinder:
         key = self._vis_pairs if pairs is self._vis_source else i * n + j
         self._vis_source = pairs
         need = None                                     # the pairs decided again, if any
+        before = None                                   # their weights until then (in place)
         geometry = self._geometry
         if self._vis_pairs is None:
             self._vis_p, self._vis_r = p.copy(), r.copy()
@@ -155,13 +156,26 @@ class ContactFinder:
                     dirty[ends] = True
             if dirty.any():
                 self._revision += 1
+                # a visible wall's kept hiders hold its face's reach (walls/kernels.py)
+                sifted = (not dirty.all() and self._hiders is not None
+                          and self._hiders_of is key and len(self._hiders) == len(key))
+                was = (self._vis_p.copy(), self._vis_r.copy()) if sifted else None
                 self._vis_p[dirty] = p[dirty]
                 self._vis_r[dirty] = r[dirty]
                 # a wall changes with i, j and the bubbles overlapping both (the new
-                # pairs' bubbles are among the dirty ones)
-                need = pairs_around(*self._graph_of(key, i, j)[1:], dirty, len(key))
+                # pairs' bubbles are among the dirty ones), and of a visible wall's third
+                # bubbles only with those that reach its face (changed_walls)
+                graph = self._graph_of(key, i, j)
+                need = pairs_around(*graph[1:], dirty, len(key))
+                if sifted and len(need):
+                    need = changed_walls(self._vis_p, self._vis_r, i, j, need, graph[1:],
+                                         self._hiders, dirty, *was)
                 if len(need):
-                    weight = weight.copy()                     # the spring set holds the old
+                    if weight is old_weight:
+                        # decided in place: a copy of every weight (21 MB at 100,000
+                        # bubbles) cost ~12 ms a settled step; the spring set is told
+                        # the old ones where they change
+                        before = weight[need]
                     self._decide(self._vis_p, self._vis_r, i, j, key, need, weight, geometry)
                     self.visibility_evaluations += 1
                 if self._touched is not None:
@@ -170,8 +184,8 @@ class ContactFinder:
                     self._touched[j.take(need)] = True
         if self._springs_of is None or key is not self._vis_pairs:
             self._springs_of = SpringSet(r, i, j, weight)
-        elif weight is not self._weights:               # the same pairs, some weights new
-            self._springs_of = self._springs_of.with_faces(weight, need)
+        elif before is not None:                        # the same pairs, some weights new
+            self._springs_of = self._springs_of.with_faces(weight, need, before)
         if not (self._springs_of.radii is r or np.array_equal(self._springs_of.radii, r)):
             self._springs_of = self._springs_of.with_radii(r)
         self._vis_pairs, self._weights, self._geometry = key, weight, geometry

@@ -51,21 +51,28 @@ class SpringSet:
         self._extra = None           # squeezed pairs with no face, and the springs with them
         self.stiffening = None       # the last ``at``'s squeeze stiffening (m,), x k_s
 
-    def with_faces(self, face, changed):
-        """This set with new face weights ``face`` where ``changed`` (indices; None: any):
-        the near scan is carried over, so that deciding a few walls again does not scan
-        every soft pair again."""
+    def with_faces(self, face, changed, before=None):
+        """This set with new face weights ``face`` where ``changed`` (indices; None: any),
+        ``before`` the weights there until now (default: this set's; given where ``face``
+        is this set's own array, written in place): the near scan is carried over, so that
+        deciding a few walls again does not scan every soft pair again, and so are the
+        soft pairs while none of ``changed`` became or stopped being soft (a settled
+        100,000-bubble foam: ~18 ms a step for the scan of 2.6 M weights)."""
         new = SpringSet.__new__(SpringSet)
         new.i, new.j, new.face, new.margin = self.i, self.j, face, self.margin
         new.radii = self.radii
         new._paired = self._paired
-        soft = face < 1.0
-        new.soft = np.flatnonzero(soft)
+        if changed is not None and before is None:
+            before = self.face[changed]
+        if changed is not None and np.array_equal(face[changed] < 1.0, before < 1.0):
+            new.soft = self.soft
+        else:
+            new.soft = np.flatnonzero(face < 1.0)
         new._near_p = None
         if changed is not None and self._near_p is not None:
             old, old_slack = self._near_soft, self._near_slack
-            stay = soft[old] & ~np.isin(old, changed, assume_unique=True)
-            c = changed[soft[changed]]
+            stay = (face[old] < 1.0) & ~np.isin(old, changed, assume_unique=True)
+            c = changed[face[changed] < 1.0]
             q, qr = self._near_p, self._near_r          # the scan's positions and radii
             slack = (np.linalg.norm(q[self.j[c]] - q[self.i[c]], axis=1)
                      - rest_length(qr[self.i[c]], qr[self.j[c]]))
@@ -77,7 +84,7 @@ class SpringSet:
             new._near_p, new._near_r, new._near_margin = q, qr, self._near_margin
         new._faces = new._faces_only = new._extra = new.stiffening = None
         if changed is not None and self._faces is not None and np.array_equal(
-                face[changed] > 0.0, self.face[changed] > 0.0):
+                face[changed] > 0.0, before > 0.0):
             # no face came or went: the same springs, so the same pair arrays (the solver's
             # per-pair terms and the matrix layout are kept while those stay identical)
             new._faces, new._face_pairs = self._faces, self._face_pairs

@@ -45,6 +45,73 @@ def decide(p, r, i, j, indptr, indices, subset, hiders, weight, geometry=None) -
                  LENS_WEIGHTS, 4 * threads())
 
 
+def changed_walls(p, r, i, j, need, graph, hiders, moved, p_was, r_was) -> np.ndarray:
+    """The pairs of ``need`` (indices, sorted) whose walls may have changed when the
+    bubbles ``moved`` (n,) bool went from p_was, r_was to p, r (n, 3), (n,) (both
+    positions of every bubble; the others the same in both), given the overlap graph's
+    rows (indptr, indices, pair: pairs.overlap_graph with_pairs) and each pair's
+    ``hiders`` from its last decision: all but the visible walls of two unmoved bubbles
+    whose moved third bubbles lie beyond their face's last reach both before and after.
+
+    decide_faces leaves out every line farther from a visible wall's centre than its
+    face's last reach (hiders[q, 1]), so such a third bubble's moves change none of that
+    wall's bits: in a settled 100,000-bubble foam ~120 creeping bubbles a step had ~85,000
+    pairs decided again, ~27,000 of them visible walls (~1.2 us each), most for a third
+    bubble far from their face. Hidden walls all stay (their hiders are tried first:
+    ~0.1 us)."""
+    return _changed_walls(p, r, i, j, need, *graph, np.flatnonzero(moved), moved, hiders, p_was,
+                          r_was)
+
+
+@nb.njit(cache=True)
+def _changed_walls(p, r, pi, pj, need, indptr, indices, pair, movers, moved, hiders, p_was, r_was):
+    """changed_walls: first near[q] for each visible wall q of two unmoved bubbles that a
+    bubble of ``movers`` overlapping both reaches (its line nearer the wall's centre than
+    the face's last reach, before or after), from each mover's row: the pairs of its
+    neighbours that it overlaps (marked); then the pairs of ``need`` that are not such
+    walls, or are near."""
+    near = np.zeros(len(pi), np.bool_)
+    mark = np.full(len(indptr) - 1, -1, np.int64)
+    bound_f = np.empty(1, np.float32)
+    bound_i = bound_f.view(np.int32)
+    for k in movers:
+        for e in range(indptr[k], indptr[k + 1]):
+            mark[indices[e]] = k
+        for e in range(indptr[k], indptr[k + 1]):
+            a = indices[e]
+            if moved[a]:
+                continue
+            for f in range(indptr[a], indptr[a + 1]):
+                b = indices[f]             # the pair (a, b), a < b: its ends i, j
+                if b <= a or mark[b] != k or moved[b] or near[pair[f]]:
+                    continue
+                q = pair[f]
+                d, nx, ny, nz, c, rho2 = _axis(p, r, a, b)
+                if rho2 <= 0.0:
+                    continue
+                rho = math.sqrt(rho2)
+                ux, uy, uz, vx, vy, vz = _basis(nx, ny, nz)
+                room = 1e-9 * (r[a] + r[b])   # beyond the kernel's own test (dd < bound), for rounding
+                # the nearer of k's lines, before and after (a pair's hiders are read only
+                # where one cuts its disk: most do not, and the read misses the caches)
+                dd = np.inf
+                for now in (True, False):
+                    g1, g2, s, _ = (_line(p, r, a, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz) if now else
+                                    _line(p_was, r_was, a, k, c, nx, ny, nz, ux, uy, uz, vx, vy, vz))
+                    gn = math.sqrt(g1 * g1 + g2 * g2)
+                    dd = min(dd, -np.inf if gn < 1e-12 * (r[a] + r[b]) else s / gn)
+                if dd >= rho + room or hiders[q, 0] != VISIBLE:
+                    continue
+                bound_i[0] = hiders[q, 1]
+                if dd < min(rho, np.float64(bound_f[0])) + room:
+                    near[q] = True
+    keep = np.empty(len(need), np.bool_)
+    for t in range(len(need)):
+        q = need[t]
+        keep[t] = moved[pi[q]] or moved[pj[q]] or hiders[q, 0] != VISIBLE or near[q]
+    return need[keep]
+
+
 @nb.njit(cache=True, inline="always")
 def _smoothstep(x):
     x = min(max(x, 0.0), 1.0)
