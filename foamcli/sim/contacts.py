@@ -66,6 +66,7 @@ class ContactFinder:
         self._revision = 0           # counts changes of the references or the geometry
         self._at_ref = None          # _AtReference: the cells at the references
         self._touched = None         # (n,) bool: cells whose faces changed since they were made (None: all)
+        self._faced = None           # (pairs with a face, their ends), kept while none comes or goes
         self._patched = 0            # cells patched since they were last made whole ...
         self._made_p = None          # ... and the references then
         self.frame = (np.eye(3), np.zeros(3))   # the foam's rigid motion: world = R body + t
@@ -115,7 +116,7 @@ class ContactFinder:
             self._decide(p, self._vis_r, i, j, key, np.arange(len(i)), weight, geometry)
             self.visibility_evaluations += 1
             self._revision += 1
-            self._touched = None
+            self._touched = self._faced = None
         else:
             tau = REUSE_DISTANCE * float(self.r.min())
             dirty = np.sum((p - self._vis_p) ** 2, axis=1) > tau * tau
@@ -150,7 +151,7 @@ class ContactFinder:
                     self._hiders_of = key
                 new = ~found
                 self._revision += 1
-                self._touched = None                           # other pairs: cells made whole
+                self._touched = self._faced = None             # other pairs: cells made whole
                 gone = old_key[vanished]
                 for ends in (i[new], j[new], gone // n, gone % n):
                     dirty[ends] = True
@@ -283,7 +284,10 @@ class ContactFinder:
         _, indptr, indices, _ = self._graph_of(key, i, j)
         if self._hiders is None or len(self._hiders) != len(key) or self._hiders_of is not key:
             self._hiders = self._carry_hiders(key)
+        faced = geometry.area[subset] > 0.0 if geometry is not None and self._faced is not None else None
         decide(p, r, i, j, indptr, indices, subset, self._hiders, weight, geometry)
+        if faced is not None and not np.array_equal(geometry.area[subset] > 0.0, faced):
+            self._faced = None                                 # a face came or went
 
     def _carry_hiders(self, key):
         """The hiders (walls/kernels.decide_faces) of the last pairs carried to pairs
@@ -319,8 +323,10 @@ class ContactFinder:
             # the cells at the references change only with them: a settled foam reuses them
             i, j = self._vis_source               # the pairs of the keys _vis_pairs
             g = self._geometry
-            faced = np.flatnonzero(g.area > 0.0)
-            ends = i.take(faced), j.take(faced)
+            if self._faced is None:    # a pass over every pair (~7 ms at 100,000 bubbles)
+                faced = np.flatnonzero(g.area > 0.0)
+                self._faced = faced, (i.take(faced), j.take(faced))
+            faced, ends = self._faced
             overlapping = self._bubbles_in_pairs()
             if self._can_patch(cached, alive, faced):
                 made = patch_cells(cached.cells, self._vis_r, alive, g, self._touched,
@@ -353,7 +359,7 @@ class ContactFinder:
         past the reuse distance, most steps patch a few thousand faces instead of making
         all again."""
         if (cached is None or self._touched is None or not np.array_equal(cached.alive, alive)
-                or not np.array_equal(cached.on, faced)):
+                or not (cached.on is faced or np.array_equal(cached.on, faced))):
             return False
         if self._patched + np.count_nonzero(self._touched) > PATCH_SHARE * len(self.r):
             return False
