@@ -186,7 +186,12 @@ class ContactFinder:
         if self._springs_of is None or key is not self._vis_pairs:
             self._springs_of = SpringSet(r, i, j, weight)
         elif before is not None:                        # the same pairs, some weights new
-            self._springs_of = self._springs_of.with_faces(weight, need, before)
+            # most walls decided again keep their weights to the bit (hidden ones stay
+            # 0, most faces stay past the ramp at 1): the spring set hears of the others
+            # (~60,000 a settled 100,000-bubble step against a few hundred)
+            new = weight[need] != before
+            if new.any():
+                self._springs_of = self._springs_of.with_faces(weight, need[new], before[new])
         if not (self._springs_of.radii is r or np.array_equal(self._springs_of.radii, r)):
             self._springs_of = self._springs_of.with_radii(r)
         self._vis_pairs, self._weights, self._geometry = key, weight, geometry
