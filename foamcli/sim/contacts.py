@@ -189,9 +189,9 @@ class ContactFinder:
             # most walls decided again keep their weights to the bit (hidden ones stay
             # 0, most faces stay past the ramp at 1): the spring set hears of the others
             # (~60,000 a settled 100,000-bubble step against a few hundred)
-            new = weight[need] != before
-            if new.any():
-                self._springs_of = self._springs_of.with_faces(weight, need[new], before[new])
+            renewed = weight[need] != before
+            if renewed.any():
+                self._springs_of = self._springs_of.with_faces(weight, need[renewed], before[renewed])
         if not (self._springs_of.radii is r or np.array_equal(self._springs_of.radii, r)):
             self._springs_of = self._springs_of.with_radii(r)
         self._vis_pairs, self._weights, self._geometry = key, weight, geometry
