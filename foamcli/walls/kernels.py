@@ -58,7 +58,10 @@ def changed_walls(p, r, i, j, need, graph, hiders, moved, p_was, r_was) -> np.nd
     wall's bits: in a settled 100,000-bubble foam ~120 creeping bubbles a step had ~85,000
     pairs decided again, ~27,000 of them visible walls (~1.2 us each), most for a third
     bubble far from their face. Hidden walls all stay (their hiders are tried first:
-    ~0.1 us)."""
+    ~0.1 us). It rests on decide_faces' reach logic as it is (the lines kept below the
+    bound, _prune's stop before the farther ones, the retry's test with REACH_ROOM):
+    a change there must keep the sift's test, or change it with it; the test of
+    test_incremental holds it to a fresh decision to the bit."""
     return _changed_walls(p, r, i, j, need, *graph, np.flatnonzero(moved), moved, hiders, p_was,
                           r_was)
 
